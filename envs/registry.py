@@ -1,0 +1,73 @@
+"""Task registry: `envs.make(name, **overrides)`.
+
+Each task registers a factory and a function returning its default ConfigDict;
+overrides are validated against those defaults before the environment is built.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import ml_collections
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+  env_class: Callable[..., Any]
+  default_config: Callable[[], ml_collections.ConfigDict]
+
+
+_TASKS: dict[str, TaskSpec] = {}
+
+
+def register(name: str, env_class: Callable[..., Any],
+             default_config: Callable[[], ml_collections.ConfigDict]) -> None:
+  _TASKS[name] = TaskSpec(env_class, default_config)
+
+
+def registered() -> tuple[str, ...]:
+  return tuple(sorted(_TASKS))
+
+
+def default_config(name: str) -> ml_collections.ConfigDict:
+  return _spec(name).default_config()
+
+
+def _spec(name: str) -> TaskSpec:
+  if name not in _TASKS:
+    raise KeyError(f"unknown task {name!r}; registered tasks: {list(registered())}")
+  return _TASKS[name]
+
+
+def make(name: str, config: ml_collections.ConfigDict | None = None, **overrides: Any):
+  """Builds task `name` from its defaults, `config` (a full or partial ConfigDict) and
+  keyword overrides (dotted keys allowed via nested dicts: `reward={'scales': {...}}`)."""
+  spec = _spec(name)
+  cfg = spec.default_config()
+  if config is not None:
+    apply_overrides(cfg, config.to_dict() if hasattr(config, "to_dict") else dict(config),
+                    where=name)
+  apply_overrides(cfg, overrides, where=name)
+  return spec.env_class(config=cfg)
+
+
+def apply_overrides(cfg: ml_collections.ConfigDict, overrides: dict[str, Any],
+                    where: str = "config", prefix: str = "") -> None:
+  """Updates `cfg` in place; an unknown key fails with its full dotted name."""
+  for key, value in overrides.items():
+    full = f"{prefix}{key}"
+    if key not in cfg:
+      raise KeyError(f"{where}: unknown config key {full!r}; allowed keys here: "
+                     f"{sorted(cfg.keys())}")
+    if isinstance(cfg[key], ml_collections.ConfigDict) and isinstance(value, dict):
+      apply_overrides(cfg[key], value, where, prefix=f"{full}.")
+    elif isinstance(cfg[key], ml_collections.ConfigDict) and isinstance(
+        value, ml_collections.ConfigDict):
+      apply_overrides(cfg[key], value.to_dict(), where, prefix=f"{full}.")
+    else:
+      try:
+        cfg[key] = value
+      except TypeError as e:
+        raise TypeError(f"{where}: config key {full!r} got {value!r} "
+                        f"({type(value).__name__}); expected {type(cfg[key]).__name__}") from e

@@ -1,0 +1,1 @@
+"""Imports every task module so that each registers its tasks."""
