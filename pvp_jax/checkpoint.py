@@ -1,0 +1,105 @@
+"""Resumable checkpoints of the full training state with orbax.
+
+The state pytree is saved with a JSON manifest of its leaves (path, shape, dtype), so a
+checkpoint from another configuration is refused with a message naming the first leaves
+that differ instead of failing deep inside orbax, and an unreadable checkpoint is
+reported as such. Saving never deletes a good checkpoint before the new one is complete
+(orbax writes to a temporary folder and renames it).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+CHECKPOINT_DIR = "checkpoints"
+
+
+class CheckpointError(RuntimeError):
+  """A checkpoint is missing, unreadable or does not fit the current configuration."""
+
+
+def leaf_manifest(tree: Any) -> list[list[Any]]:
+  """[path, shape, dtype] of every leaf, in tree order."""
+  leaves = jax.tree_util.tree_leaves_with_path(tree)
+  return [[jax.tree_util.keystr(path), list(np.shape(leaf)), str(jax.numpy.dtype(
+      getattr(leaf, "dtype", np.asarray(leaf).dtype)))] for path, leaf in leaves]
+
+
+def _manifest_mismatch(saved: list, expected: list) -> str | None:
+  saved_map = {p: (s, d) for p, s, d in saved}
+  expected_map = {p: (s, d) for p, s, d in expected}
+  problems = []
+  for path in expected_map.keys() - saved_map.keys():
+    problems.append(f"{path}: missing in checkpoint")
+  for path in saved_map.keys() - expected_map.keys():
+    problems.append(f"{path}: in checkpoint but not in the current state")
+  for path in expected_map.keys() & saved_map.keys():
+    if tuple(saved_map[path][0]) != tuple(expected_map[path][0]) or \
+        saved_map[path][1] != expected_map[path][1]:
+      problems.append(f"{path}: checkpoint has shape {saved_map[path][0]} "
+                      f"{saved_map[path][1]}, current config needs "
+                      f"{expected_map[path][0]} {expected_map[path][1]}")
+  if not problems:
+    return None
+  problems.sort()
+  more = f" (and {len(problems) - 5} more)" if len(problems) > 5 else ""
+  return "; ".join(problems[:5]) + more
+
+
+class Checkpointer:
+  """Keeps the last `max_to_keep` checkpoints of a run under `workdir/checkpoints`."""
+
+  def __init__(self, workdir: str | os.PathLike, max_to_keep: int = 3):
+    if max_to_keep < 1:
+      raise ValueError(f"checkpoint.max_to_keep={max_to_keep}; must be >= 1")
+    self.directory = pathlib.Path(workdir).resolve() / CHECKPOINT_DIR
+    self._manager = ocp.CheckpointManager(
+        self.directory,
+        options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
+                                             enable_async_checkpointing=False))
+
+  def latest_step(self) -> int | None:
+    return self._manager.latest_step()
+
+  def save(self, step: int, state: Any, metadata: dict[str, Any] | None = None) -> None:
+    meta = {"manifest": leaf_manifest(state), **(metadata or {})}
+    self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+                                                     meta=ocp.args.JsonSave(meta)),
+                       force=True)
+    self._manager.wait_until_finished()
+
+  def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
+    """Restores the state at `step` (default: latest) into the structure of `like`."""
+    step = self.latest_step() if step is None else step
+    if step is None:
+      raise CheckpointError(f"no checkpoint found in {self.directory}")
+    if step not in self._manager.all_steps():
+      raise CheckpointError(f"no checkpoint for step {step} in {self.directory}; "
+                            f"available: {sorted(self._manager.all_steps())}")
+    try:
+      meta = self._manager.restore(step, args=ocp.args.Composite(
+          meta=ocp.args.JsonRestore()))["meta"]
+    except Exception as e:  # noqa: BLE001 - orbax raises many types for broken files
+      raise CheckpointError(f"checkpoint {self.directory / str(step)} is unreadable "
+                            f"(truncated or corrupted): {type(e).__name__}: {e}") from e
+    mismatch = _manifest_mismatch(meta.get("manifest", []), leaf_manifest(like))
+    if mismatch:
+      raise CheckpointError(f"checkpoint {self.directory / str(step)} does not fit the "
+                            f"current configuration: {mismatch}")
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+    try:
+      restored = self._manager.restore(step, args=ocp.args.Composite(
+          state=ocp.args.StandardRestore(abstract)))["state"]
+    except Exception as e:  # noqa: BLE001
+      raise CheckpointError(f"checkpoint {self.directory / str(step)} is unreadable "
+                            f"(truncated or corrupted): {type(e).__name__}: {e}") from e
+    return restored, meta
+
+  def close(self) -> None:
+    self._manager.close()

@@ -1,0 +1,146 @@
+"""Learning curves (mean +- std over seeds, shaded) and a summary table for a sweep.
+
+    python -m pvp_jax.plot SWEEP_DIR [--metric episode/return] [--terms] [--threshold X]
+
+SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with the
+long-format `metrics.jsonl` of pvp_jax.logger.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import pathlib
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from pvp_jax.logger import METRICS_FILE, read_metrics
+
+X_KEY = "env_steps"
+DEFAULT_METRIC = "episode/return"
+KPI_PREFIX = "kpi/"
+REWARD_PREFIX = "reward/"
+
+
+def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
+  """Run folders under `root` (itself, or its subfolders holding metrics), by name."""
+  if (root / METRICS_FILE).exists():
+    return {root.name: root}
+  runs = {p.name: p for p in sorted(root.iterdir()) if (p / METRICS_FILE).exists()}
+  if not runs:
+    raise FileNotFoundError(f"no {METRICS_FILE} in {root} or its subfolders")
+  return runs
+
+
+def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
+  """(x [T], y [S, T]) of `metric` over env steps, seeds stacked; iterations every seed
+  has are kept."""
+  by_seed: dict[int, dict[int, tuple[float, float]]] = {}
+  for r in records:
+    if metric in r:
+      by_seed.setdefault(int(r.get("seed", 0)), {})[int(r["iteration"])] = (
+          float(r.get(X_KEY, r["iteration"])), float(r[metric]))
+  if not by_seed:
+    raise KeyError(f"metric {metric!r} not found; available: "
+                   f"{sorted({k for r in records for k in r})}")
+  common = sorted(set.intersection(*(set(d) for d in by_seed.values())))
+  x = np.array([by_seed[min(by_seed)][i][0] for i in common])
+  y = np.array([[d[i][1] for i in common] for _, d in sorted(by_seed.items())])
+  return x, y
+
+
+def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None) -> dict[str, float]:
+  """Final value (mean over the last 10% of iterations), area under the curve per env
+  step, and env steps until the seed-mean first reaches `threshold`."""
+  tail = max(1, len(x) // 10)
+  final = y[:, -tail:].mean(axis=1)
+  mean = y.mean(axis=0)
+  span = float(x[-1] - x[0]) if len(x) > 1 else 1.0
+  auc = float(np.trapezoid(mean, x) / span) if len(x) > 1 else float(mean[0])
+  out = {"final_mean": float(final.mean()), "final_std": float(final.std()),
+         "auc": auc, "num_seeds": int(y.shape[0]), "env_steps": float(x[-1])}
+  if threshold is not None:
+    hit = np.nonzero(mean >= threshold)[0]
+    out["steps_to_threshold"] = float(x[hit[0]]) if hit.size else float("nan")
+  return out
+
+
+def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) -> None:
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+  for name, records in runs.items():
+    try:
+      x, y = curves(records, metric)
+    except KeyError:
+      continue
+    mean, std = y.mean(axis=0), y.std(axis=0)
+    ax.plot(x, mean, label=f"{name} (n={y.shape[0]})", linewidth=1.5)
+    ax.fill_between(x, mean - std, mean + std, alpha=0.25)
+  ax.set_xlabel("environment steps")
+  ax.set_ylabel(metric)
+  ax.grid(alpha=0.3)
+  ax.legend(fontsize=7)
+  fig.tight_layout()
+  fig.savefig(path)
+  plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m pvp_jax.plot", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("sweep_dir", type=pathlib.Path)
+  parser.add_argument("--metric", default=DEFAULT_METRIC)
+  parser.add_argument("--terms", action="store_true",
+                      help="also plot every reward term and KPI")
+  parser.add_argument("--threshold", type=float, default=None,
+                      help="report env steps until the mean curve reaches this value")
+  parser.add_argument("--out", type=pathlib.Path, default=None,
+                      help="output folder (default: SWEEP_DIR/plots)")
+  args = parser.parse_args(argv)
+  if not args.sweep_dir.is_dir():
+    parser.error(f"sweep_dir {args.sweep_dir} is not a folder")
+  out = args.out or args.sweep_dir / "plots"
+  out.mkdir(parents=True, exist_ok=True)
+  runs = {name: read_metrics(path) for name, path in find_runs(args.sweep_dir).items()}
+
+  metrics = [args.metric]
+  if args.terms:
+    keys = sorted({k for records in runs.values() for r in records for k in r})
+    metrics += [k for k in keys if k.startswith((REWARD_PREFIX, KPI_PREFIX))]
+  for metric in metrics:
+    plot_metric(runs, metric, out / (metric.replace("/", "_") + ".png"))
+
+  kpis = sorted({k for records in runs.values() for r in records for k in r
+                 if k.startswith(KPI_PREFIX)})
+  rows = []
+  for name, records in runs.items():
+    x, y = curves(records, args.metric)
+    row = {"run": name, **summarize(x, y, args.threshold)}
+    for kpi in kpis:
+      try:
+        row[kpi] = summarize(*curves(records, kpi), None)["final_mean"]
+      except KeyError:
+        row[kpi] = float("nan")
+    rows.append(row)
+  columns = list(dict.fromkeys(k for row in rows for k in row))
+  with open(out / "summary.csv", "w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=columns)
+    writer.writeheader()
+    writer.writerows(rows)
+  lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+  for row in rows:
+    lines.append("| " + " | ".join(
+        f"{row.get(c, ''):.4g}" if isinstance(row.get(c), float) else str(row.get(c, ""))
+        for c in columns) + " |")
+  (out / "summary.md").write_text(f"metric: `{args.metric}`\n\n" + "\n".join(lines) + "\n")
+  print("\n".join(lines))
+  print(f"plots and summary written to {out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

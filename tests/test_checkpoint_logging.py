@@ -1,0 +1,82 @@
+"""Checkpoint manifest checks, JSONL/TensorBoard logging and the plot/summary tool."""
+
+import glob
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from pvp_jax import plot
+from pvp_jax.checkpoint import Checkpointer, CheckpointError
+from pvp_jax.logger import RunLogger, read_metrics
+
+
+def _state(n=3):
+  return {"params": {"w": jnp.arange(n, dtype=jnp.float32)}, "rng": jax.random.PRNGKey(0),
+          "iteration": jnp.array(7, jnp.int32)}
+
+
+def test_checkpoint_roundtrip_keeps_last_k(tmp_path):
+  ck = Checkpointer(tmp_path, max_to_keep=2)
+  for step in (1, 2, 3):
+    ck.save(step, _state(), {"config": {"a": 1}})
+  assert sorted(ck._manager.all_steps()) == [2, 3]
+  restored, meta = ck.restore(_state())
+  np.testing.assert_array_equal(restored["params"]["w"], [0, 1, 2])
+  assert meta["config"] == {"a": 1}
+
+
+def test_checkpoint_errors_are_clear(tmp_path):
+  with pytest.raises(CheckpointError, match="no checkpoint found"):
+    Checkpointer(tmp_path / "empty").restore(_state())
+  ck = Checkpointer(tmp_path)
+  ck.save(1, _state(3))
+  with pytest.raises(CheckpointError, match=r"\['params'\]\['w'\].*shape \[3\].*\[5\]"):
+    ck.restore(_state(5))
+  ck.save(2, _state(3))
+  for f in glob.glob(str(tmp_path / "checkpoints" / "2" / "**"), recursive=True):
+    if os.path.isfile(f) and os.path.getsize(f) > 0:
+      with open(f, "r+b") as fh:
+        fh.truncate(3)
+  with pytest.raises(CheckpointError, match="unreadable"):
+    ck.restore(_state(3))
+  # The good checkpoint before it is untouched and still restores.
+  restored, _ = ck.restore(_state(3), step=1)
+  np.testing.assert_array_equal(restored["params"]["w"], [0, 1, 2])
+
+
+def _write_run(path, seeds, slope):
+  logger = RunLogger(path)
+  for it in range(10):
+    for seed in range(seeds):
+      logger.log(it, {"env_steps": 100.0 * (it + 1), "episode/return": slope * it + seed,
+                      "kpi/lin_vel_error": 1.0 / (it + 1), "reward/alive": 0.1}, seed=seed)
+  logger.close()
+
+
+def test_logger_jsonl_tensorboard_and_resume(tmp_path):
+  _write_run(tmp_path, seeds=2, slope=1.0)
+  records = read_metrics(tmp_path)
+  assert len(records) == 20 and records[0]["seed"] == 0 and records[1]["seed"] == 1
+  assert glob.glob(str(tmp_path / "tensorboard" / "seed_1" / "events.out.tfevents*"))
+  RunLogger(tmp_path, resume_iteration=4).close()
+  assert max(r["iteration"] for r in read_metrics(tmp_path)) == 3
+
+
+def test_plot_curves_and_summary(tmp_path):
+  _write_run(tmp_path / "a", seeds=2, slope=1.0)
+  _write_run(tmp_path / "b", seeds=2, slope=2.0)
+  x, y = plot.curves(read_metrics(tmp_path / "a"), "episode/return")
+  assert y.shape == (2, 10) and x[-1] == 1000.0
+  s = plot.summarize(x, y, threshold=5.0)
+  assert s["final_mean"] == pytest.approx(9.5) and s["final_std"] == pytest.approx(0.5)
+  # Seed mean is it + 0.5: first >= 5 at iteration 5, i.e. 600 env steps.
+  assert s["steps_to_threshold"] == 600.0
+  assert plot.main([str(tmp_path), "--terms", "--threshold", "5"]) == 0
+  assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
+  assert (tmp_path / "plots" / "kpi_lin_vel_error.png").exists()
+  rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
+  assert rows[0].startswith("run,") and len(rows) == 3
