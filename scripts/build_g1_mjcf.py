@@ -3,6 +3,7 @@
 Reads the numbers of Unitree's MJCF (body frames, joint axes and ranges, masses, CoMs,
 inertias, armature, effort limits, foot contact spheres) and writes a model of our own
 structure: primitive collision geoms used only through explicit contact pairs,
+visual-only primitive geoms (no contact, no mass) that draw the links without meshes,
 position actuators holding the PD gains of robots/g1/constants.py at physics rate,
 IMU and foot-touch sensors, and a `stand` keyframe whose pelvis height puts the feet
 on the floor (computed here by forward kinematics).
@@ -63,6 +64,56 @@ SELF_COLLISION_PAIRS = (
 SOLE_SITE_POS = (0.035, 0.0, -0.03)
 SOLE_SITE_SIZE = (0.1, 0.045, 0.015)
 
+# Visual-only primitives, group 2 (drawn by default), sized from the link frames and the
+# extents of Unitree's meshes so the meshless model reads as a humanoid. They never
+# collide and carry no mass (density 0, every body has an explicit <inertial>);
+# build_mjcf checks that body masses and inertias are the same with and without them.
+# Collision geoms stay in group 3, dark and semi-transparent, mostly inside these.
+VISUAL_GROUP = 2
+VISUAL_RGBA = {"light": "0.7 0.7 0.72 1", "dark": "0.2 0.2 0.22 1"}
+COLLISION_RGBA = "0.2 0.2 0.22 0.4"
+# Body (side-free link name; left-side numbers, the right side mirrors y) -> geoms as
+# (tone, type, attributes). A "bone" is a capsule from the body origin to its only
+# child body's origin, of the given radius.
+VISUAL_GEOMS = {
+    "pelvis": (
+        ("light", "box", {"pos": (0.0015, 0.0, -0.09), "size": (0.06, 0.068, 0.062)}),
+        ("dark", "box", {"pos": (0.0, 0.0, -0.02), "size": (0.045, 0.055, 0.025)}),
+    ),
+    "waist_yaw_link": (("dark", "bone", {"radius": 0.04}),),
+    "waist_roll_link": (("dark", "sphere", {"pos": (0.0, 0.0, 0.01), "size": (0.028,)}),),
+    "torso_link": (
+        ("light", "box", {"pos": (0.0085, 0.0, 0.15), "size": (0.068, 0.09, 0.13)}),
+        ("dark", "box", {"pos": (0.006, 0.0, 0.2175), "size": (0.072, 0.075, 0.0145)}),
+        ("dark", "box", {"pos": (0.0045, 0.0, -0.022), "size": (0.058, 0.067, 0.02)}),
+        ("dark", "capsule", {"fromto": (0.005, 0.0, 0.27, 0.005, 0.0, 0.31),
+                             "size": (0.03,)}),
+        ("light", "ellipsoid", {"pos": (0.008, 0.0, 0.385), "size": (0.07, 0.075, 0.09)}),
+        ("dark", "ellipsoid", {"pos": (0.04, 0.0, 0.39), "size": (0.042, 0.06, 0.05)}),
+    ),
+    "hip_pitch_link": (("dark", "bone", {"radius": 0.042}),),
+    "hip_roll_link": (("light", "bone", {"radius": 0.045}),),
+    "hip_yaw_link": (("light", "bone", {"radius": 0.068}),),
+    "knee_link": (("light", "bone", {"radius": 0.05}),),
+    "ankle_pitch_link": (("dark", "sphere", {"pos": (0.0, 0.0, 0.0), "size": (0.025,)}),),
+    "ankle_roll_link": (
+        ("dark", "box", {"pos": (0.038, 0.0, -0.0085), "size": (0.104, 0.038, 0.0255)}),
+    ),
+    "shoulder_pitch_link": (("dark", "bone", {"radius": 0.039}),),
+    "shoulder_roll_link": (("light", "bone", {"radius": 0.035}),),
+    "shoulder_yaw_link": (("light", "bone", {"radius": 0.033}),),
+    "elbow_link": (
+        ("dark", "sphere", {"pos": (0.0, 0.0, 0.0), "size": (0.034,)}),
+        ("light", "bone", {"radius": 0.03}),
+    ),
+    "wrist_roll_link": (("light", "bone", {"radius": 0.028}),),
+    "wrist_pitch_link": (("dark", "bone", {"radius": 0.028}),),
+    "wrist_yaw_link": (
+        ("light", "capsule", {"fromto": (0.0, 0.0, 0.0, 0.04, 0.0, 0.0), "size": (0.028,)}),
+        ("dark", "box", {"pos": (0.1, -0.0115, 0.01), "size": (0.06, 0.036, 0.045)}),
+    ),
+}
+
 
 def fmt(values) -> str:
   """Shortest text that parses back to the same float64 numbers the vendor wrote."""
@@ -112,7 +163,10 @@ def add_defaults(root: ET.Element) -> None:
   ET.SubElement(base, "joint", {"damping": fmt(JOINT_DAMPING), "armature": fmt(g1.ARMATURE)})
   # Geoms never collide unless a <pair> names them; mass comes from <inertial> only.
   ET.SubElement(base, "geom", {"contype": "0", "conaffinity": "0", "density": "0",
-                               "group": "3", "rgba": "0.3 0.6 0.3 0.5"})
+                               "group": "3", "rgba": COLLISION_RGBA})
+  for tone, rgba in VISUAL_RGBA.items():
+    visual = ET.SubElement(base, "default", {"class": f"visual_{tone}"})
+    ET.SubElement(visual, "geom", {"group": str(VISUAL_GROUP), "rgba": rgba})
   ET.SubElement(base, "site", {"group": "5", "rgba": "1 0 0 0.3"})
   # ctrl is the joint target q_des; it is clipped to the joint's range.
   ET.SubElement(base, "position", {"inheritrange": "1", "forcelimited": "true"})
@@ -127,7 +181,7 @@ def add_defaults(root: ET.Element) -> None:
 
 
 def add_body(parent_el: ET.Element, body: mujoco.MjsBody, vendor: mujoco.MjSpec,
-             joint_order: list[str]) -> None:
+             joint_order: list[str], with_visuals: bool) -> None:
   attrs = {"name": body.name, "pos": fmt(body.pos)}
   if not is_identity_quat(body.quat):
     attrs["quat"] = fmt(body.quat)
@@ -148,8 +202,39 @@ def add_body(parent_el: ET.Element, body: mujoco.MjsBody, vendor: mujoco.MjSpec,
                                 "range": fmt(joint.range)})
     joint_order.append(joint.name)
   add_body_extras(el, body.name, vendor)
+  if with_visuals:
+    add_visual_geoms(el, body)
   for child in body.bodies:
-    add_body(el, child, vendor, joint_order)
+    add_body(el, child, vendor, joint_order, with_visuals)
+
+
+def add_visual_geoms(el: ET.Element, body: mujoco.MjsBody) -> None:
+  """The visual-only primitives of VISUAL_GEOMS for one body (mirrored on the right)."""
+  side, _, link = body.name.partition("_")
+  if side not in ("left", "right"):
+    link = body.name
+  if link not in VISUAL_GEOMS:
+    raise ValueError(f"body {body.name!r}: no entry {link!r} in VISUAL_GEOMS")
+  flip = np.array([1.0, -1.0 if side == "right" else 1.0, 1.0] * 2)
+  for tone, kind, params in VISUAL_GEOMS[link]:
+    attrs = {"class": f"visual_{tone}"}
+    if kind == "bone":
+      attrs.update(type="capsule", fromto=fmt(bone_fromto(body)), size=fmt(params["radius"]))
+    else:
+      attrs["type"] = kind
+      for key, value in params.items():
+        value = np.asarray(value, dtype=float)
+        attrs[key] = fmt(value * flip[:value.size] if key in ("pos", "fromto") else value)
+    ET.SubElement(el, "geom", attrs)
+
+
+def bone_fromto(body: mujoco.MjsBody) -> np.ndarray:
+  """Segment from a body's origin to its only child's origin (its frame)."""
+  children = list(body.bodies)
+  if len(children) != 1 or np.linalg.norm(children[0].pos) < 1e-3:
+    raise ValueError(f"VISUAL_GEOMS: body {body.name!r} needs exactly one child at a "
+                     f"distance > 1 mm for a bone, has {[c.name for c in children]}")
+  return np.concatenate([np.zeros(3), children[0].pos])
 
 
 def add_body_extras(el: ET.Element, body: str, vendor: mujoco.MjSpec) -> None:
@@ -194,7 +279,7 @@ def add_actuators_sensors(root: ET.Element) -> None:
     ET.SubElement(sensor, "touch", {"name": name, "site": site})
 
 
-def build_robot(vendor: mujoco.MjSpec) -> ET.Element:
+def build_robot(vendor: mujoco.MjSpec, with_visuals: bool = True) -> ET.Element:
   root = ET.Element("mujoco", {"model": "g1_29dof"})
   root.append(ET.Comment(
       " Unitree G1 29-DoF for MJX, written by scripts/build_g1_mjcf.py from the numbers of"
@@ -208,7 +293,7 @@ def build_robot(vendor: mujoco.MjSpec) -> ET.Element:
   add_defaults(root)
   worldbody = ET.SubElement(root, "worldbody")
   joint_order: list[str] = []
-  add_body(worldbody, vendor.body(g1.ROOT_BODY), vendor, joint_order)
+  add_body(worldbody, vendor.body(g1.ROOT_BODY), vendor, joint_order, with_visuals)
   if tuple(joint_order) != g1.JOINT_NAMES:
     raise ValueError(f"vendor joint tree order {joint_order} != constants.JOINT_NAMES")
   add_actuators_sensors(root)
@@ -224,7 +309,8 @@ def stand_height(robot_xml: str) -> float:
   mujoco.mj_kinematics(model, data)
   feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in g1.FEET_BODIES}
   bottoms = [data.geom_xpos[i, 2] - model.geom_size[i, 0] for i in range(model.ngeom)
-             if model.geom_bodyid[i] in feet and model.geom_type[i] == mujoco.mjtGeom.mjGEOM_SPHERE]
+             if model.geom_bodyid[i] in feet and model.geom_group[i] != VISUAL_GROUP
+             and model.geom_type[i] == mujoco.mjtGeom.mjGEOM_SPHERE]
   return -min(bottoms)
 
 
@@ -244,15 +330,21 @@ def build_scene(sphere_names: list[str]) -> ET.Element:
   visual = ET.SubElement(root, "visual")
   ET.SubElement(visual, "headlight", {"diffuse": "0.6 0.6 0.6", "ambient": "0.3 0.3 0.3",
                                       "specular": "0 0 0"})
-  ET.SubElement(visual, "global", {"azimuth": "150", "elevation": "-20"})
+  ET.SubElement(visual, "global", {"azimuth": "150", "elevation": "-20",
+                                   "offwidth": "1280", "offheight": "960"})
   asset = ET.SubElement(root, "asset")
+  ET.SubElement(asset, "texture", {"name": "sky", "type": "skybox", "builtin": "gradient",
+                                   "rgb1": "0.55 0.7 0.85", "rgb2": "0.1 0.15 0.2",
+                                   "width": "512", "height": "3072"})
   ET.SubElement(asset, "texture", {"name": "grid", "type": "2d", "builtin": "checker",
                                    "rgb1": "0.25 0.3 0.35", "rgb2": "0.15 0.2 0.25",
-                                   "width": "256", "height": "256"})
-  ET.SubElement(asset, "material", {"name": "grid", "texture": "grid", "texrepeat": "8 8",
-                                    "texuniform": "true"})
+                                   "mark": "edge", "markrgb": "0.7 0.7 0.7",
+                                   "width": "300", "height": "300"})
+  ET.SubElement(asset, "material", {"name": "grid", "texture": "grid", "texrepeat": "4 4",
+                                    "texuniform": "true", "reflectance": "0.1"})
   worldbody = ET.SubElement(root, "worldbody")
-  ET.SubElement(worldbody, "light", {"pos": "0 0 3", "dir": "0 0 -1", "directional": "true"})
+  ET.SubElement(worldbody, "light", {"name": "sun", "pos": "0 0 4", "dir": "0 0 -1",
+                                     "directional": "true", "castshadow": "true"})
   ET.SubElement(worldbody, "geom", {"name": g1.FLOOR_GEOM, "type": "plane", "size": "0 0 0.05",
                                     "material": "grid", "contype": "0", "conaffinity": "0"})
   contact = ET.SubElement(root, "contact")
@@ -266,10 +358,21 @@ def to_text(root: ET.Element) -> str:
   return ET.tostring(root, encoding="unicode") + "\n"
 
 
+def check_visuals_are_massless(robot_xml: str, collision_only_xml: str) -> None:
+  """The visual geoms must leave every body's mass, CoM and inertia as they are."""
+  with_visuals = mujoco.MjModel.from_xml_string(robot_xml)
+  without = mujoco.MjModel.from_xml_string(collision_only_xml)
+  for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
+    if not np.array_equal(getattr(with_visuals, field), getattr(without, field)):
+      raise ValueError(f"visual geoms change {field}: check VISUAL_GEOMS and the "
+                       "density 0 / explicit <inertial> of every body")
+
+
 def build_mjcf(vendor_xml: pathlib.Path) -> tuple[str, str, float]:
   """(robot MJCF text, scene MJCF text, stand pelvis height) from Unitree's MJCF."""
   vendor = mujoco.MjSpec.from_file(str(vendor_xml))
   robot = build_robot(vendor)
+  check_visuals_are_massless(to_text(robot), to_text(build_robot(vendor, with_visuals=False)))
   height = round(stand_height(to_text(robot)), 6)
   add_keyframe(robot, height)
   spheres = [sphere_name(side, pos) for side, body in zip(("left", "right"), g1.FEET_BODIES)

@@ -4,14 +4,15 @@
   <statistic center="0 0 0.6" extent="1.6" />
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0" />
-    <global azimuth="150" elevation="-20" />
+    <global azimuth="150" elevation="-20" offwidth="1280" offheight="960" />
   </visual>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.3 0.35" rgb2="0.15 0.2 0.25" width="256" height="256" />
-    <material name="grid" texture="grid" texrepeat="8 8" texuniform="true" />
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.1 0.15 0.2" width="512" height="3072" />
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.3 0.35" rgb2="0.15 0.2 0.25" mark="edge" markrgb="0.7 0.7 0.7" width="300" height="300" />
+    <material name="grid" texture="grid" texrepeat="4 4" texuniform="true" reflectance="0.1" />
   </asset>
   <worldbody>
-    <light pos="0 0 3" dir="0 0 -1" directional="true" />
+    <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true" castshadow="true" />
     <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="0" conaffinity="0" />
   </worldbody>
   <contact>
