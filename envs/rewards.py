@@ -1,0 +1,105 @@
+"""Reward terms of the velocity-tracking tasks (the paper's velocity reward table).
+
+Each term is a small pure function of explicit arrays that returns the UNWEIGHTED value;
+`velocity.py` multiplies it by its weight (and by ctrl_dt, see `REWARD_TERMS`) exactly
+once. Penalties return non-negative values and carry negative weights.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jp
+
+# Term names in the order of the paper's table; the config's `reward.scales` holds
+# exactly these keys.
+REWARD_TERMS = (
+    "tracking_lin_vel",
+    "tracking_ang_vel",
+    "base_height",
+    "lin_vel_z",
+    "ang_vel_xy",
+    "action_smoothness",
+    "joint_vel",
+    "joint_acc",
+    "joint_deviation",
+    "joint_power",
+    "joint_torque",
+    "joint_pos_limits",
+    "joint_vel_limits",
+)
+
+
+def tracking_lin_vel(lin_vel_body: jp.ndarray, command: jp.ndarray, sigma: float) -> jp.ndarray:
+  """exp(-||v_xy - v_xy^cmd||^2 / (2 sigma^2)), body-frame planar velocity."""
+  err = jp.sum(jp.square(lin_vel_body[:2] - command[:2]))
+  return jp.exp(-err / (2.0 * sigma**2))
+
+
+def tracking_ang_vel(ang_vel_body: jp.ndarray, command: jp.ndarray, sigma: float) -> jp.ndarray:
+  """exp(-(w_z - w_z^cmd)^2 / (2 sigma^2))."""
+  err = jp.square(ang_vel_body[2] - command[2])
+  return jp.exp(-err / (2.0 * sigma**2))
+
+
+def base_height(height: jp.ndarray, target: float) -> jp.ndarray:
+  """(h - h*)^2. The paper's table prints weight +0.5 for this squared error, which
+  would reward leaving the target height; it is a penalty here (default weight -0.5)."""
+  return jp.square(height - target)
+
+
+def lin_vel_z(lin_vel_body: jp.ndarray) -> jp.ndarray:
+  """v_z^2 in the body frame."""
+  return jp.square(lin_vel_body[2])
+
+
+def ang_vel_xy(ang_vel_body: jp.ndarray) -> jp.ndarray:
+  """||w_xy||^2 in the body frame."""
+  return jp.sum(jp.square(ang_vel_body[:2]))
+
+
+def action_smoothness(action: jp.ndarray, last_action: jp.ndarray,
+                      last_last_action: jp.ndarray) -> jp.ndarray:
+  """||a_t - 2 a_{t-1} + a_{t-2}||^2: the second difference of the actions. The paper's
+  table prints "- a_{t-2}", which is not a difference operator (a constant action would
+  be penalised by ||2a||^2); the standard "+" is used."""
+  return jp.sum(jp.square(action - 2.0 * last_action + last_last_action))
+
+
+def joint_vel(qvel: jp.ndarray) -> jp.ndarray:
+  """||dq||^2."""
+  return jp.sum(jp.square(qvel))
+
+
+def joint_acc(qvel: jp.ndarray, last_qvel: jp.ndarray, dt: float) -> jp.ndarray:
+  """||ddq||^2 with ddq the finite difference of joint velocities over one policy step
+  (legged_gym's definition; MuJoCo's qacc of the last substep is noisier)."""
+  return jp.sum(jp.square((qvel - last_qvel) / dt))
+
+
+def joint_deviation(qpos: jp.ndarray, default_qpos: jp.ndarray,
+                    mask: jp.ndarray) -> jp.ndarray:
+  """sum_j |q_j - q_j^def| over the joints selected by `mask` (1/0 per joint)."""
+  return jp.sum(mask * jp.abs(qpos - default_qpos))
+
+
+def joint_power(torque: jp.ndarray, qvel: jp.ndarray) -> jp.ndarray:
+  """|tau| . |dq| (mechanical power magnitude)."""
+  return jp.sum(jp.abs(torque) * jp.abs(qvel))
+
+
+def joint_torque(torque: jp.ndarray) -> jp.ndarray:
+  """||tau||^2."""
+  return jp.sum(jp.square(torque))
+
+
+def joint_pos_limits(qpos: jp.ndarray, soft_lower: jp.ndarray,
+                     soft_upper: jp.ndarray) -> jp.ndarray:
+  """sum_j Delta_j: how far each joint is outside its soft limits (0 inside)."""
+  below = jp.clip(soft_lower - qpos, 0.0, None)
+  above = jp.clip(qpos - soft_upper, 0.0, None)
+  return jp.sum(below + above)
+
+
+def joint_vel_limits(qvel: jp.ndarray, soft_limit: jp.ndarray) -> jp.ndarray:
+  """sum_j max(|dq_j| - soft limit_j, 0): the table's "sum_j dq_j" read as the excess
+  over the (soft) velocity limits, as in legged_gym / Isaac Lab."""
+  return jp.sum(jp.clip(jp.abs(qvel) - soft_limit, 0.0, None))
