@@ -1,0 +1,289 @@
+"""Training configuration: `default_config()` (paper hyperparameters) and `validate`.
+
+Every value a user can set is checked by `validate`, which names the key, the value and
+what is allowed, so a wrong sweep entry fails before anything compiles.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import ml_collections
+
+SRL_METHODS = ("none", "pvp", "simsiam", "spr", "vae")
+ALGORITHMS = ("ppo", "tsd")
+TARGET_ENCODERS = ("policy", "value")
+AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
+LR_SCHEDULES = ("adaptive", "fixed")
+
+
+def default_config() -> ml_collections.ConfigDict:
+  """Paper defaults (appendix tables); tests shrink sizes, envs and steps."""
+  c = ml_collections.ConfigDict()
+
+  c.env = ml_collections.ConfigDict()
+  c.env.name = "PointMass-Velocity"
+  # Overrides of the task's own ConfigDict (see envs.make); a plain nested dict.
+  c.env.overrides = ml_collections.ConfigDict()
+  # Time-out in env steps for Brax's EpisodeWrapper; -1 takes `env.episode_length`.
+  c.env.episode_length = -1
+
+  c.algorithm = "ppo"           # 'ppo' (optionally + SRL) or 'tsd' (teacher-student)
+  c.num_envs = 4096             # per seed, over all devices
+  c.num_steps = 32              # env steps per env per iteration
+  c.num_iterations = 30000      # used by the CLI; `Trainer.run` takes its own count
+  c.num_seeds = 1               # seeds vmapped in one program
+  c.seed = 0
+  c.num_devices = -1            # -1: all local devices (data parallel over envs)
+  c.normalize_observations = False
+  c.symmetric_critic = False    # critic sees the proprio state only
+
+  c.network = ml_collections.ConfigDict()
+  c.network.policy_encoder = (512, 256, 128)
+  c.network.policy_head = (128,)
+  c.network.value_encoder = (512, 256, 128)
+  c.network.value_head = (128,)
+  c.network.init_std = 1.0
+
+  c.ppo = ml_collections.ConfigDict()
+  c.ppo.learning_rate = 1e-3
+  c.ppo.lr_schedule = "adaptive"
+  c.ppo.desired_kl = 0.01
+  c.ppo.lr_factor = 1.5
+  c.ppo.lr_min = 1e-5
+  c.ppo.lr_max = 1e-2
+  c.ppo.num_epochs = 5
+  c.ppo.num_minibatches = 4
+  c.ppo.gamma = 0.99
+  c.ppo.gae_lambda = 0.95
+  c.ppo.clip_eps = 0.2
+  c.ppo.value_clip = 0.2        # <= 0 turns value clipping off
+  c.ppo.value_coef = 1.0
+  c.ppo.entropy_coef = 0.01
+  c.ppo.max_grad_norm = 0.5
+  c.ppo.normalize_advantages = True
+  c.ppo.normalize_rewards = True
+  c.ppo.bootstrap_timeouts = True
+
+  c.srl = ml_collections.ConfigDict()
+  c.srl.method = "none"
+  c.srl.coef = 0.5              # lambda
+  c.srl.interval = 1            # T: SRL on in iterations where iteration % T == 0
+  c.srl.data_proportion = 1.0   # p: per-sample Bernoulli keep probability
+  c.srl.target_encoder = "policy"
+  c.srl.augment = ml_collections.ConfigDict()
+  c.srl.augment.mask_prob = 0.1
+  c.srl.augment.noise_std = 1.0
+  c.srl.augment.scale_low = 0.6
+  c.srl.augment.scale_high = 1.2
+  c.srl.pvp = ml_collections.ConfigDict()
+  c.srl.pvp.privileged_terms = ("base_lin_vel",)
+  c.srl.pvp.next_step_privileged = False  # reference-code pairing o_t with priv_{t+1}
+  c.srl.pvp.predictor_hidden = 512
+  c.srl.pvp.loss_scale = 0.5
+  c.srl.simsiam = ml_collections.ConfigDict()
+  c.srl.simsiam.augmentations = ("random_masking", "identity")
+  c.srl.simsiam.predictor_hidden = 512
+  c.srl.simsiam.loss_scale = 0.5
+  c.srl.spr = ml_collections.ConfigDict()
+  c.srl.spr.horizon = 5
+  c.srl.spr.tau = 0.99
+  c.srl.spr.augmentation = "gaussian_noise"
+  c.srl.spr.transition_hidden = 512
+  c.srl.spr.projector_dim = 256
+  c.srl.spr.average_over_horizon = False
+  c.srl.vae = ml_collections.ConfigDict()
+  c.srl.vae.latent_dim = 128
+  c.srl.vae.decoder_hidden = (256, 256)
+  c.srl.vae.beta = 1.0
+
+  c.tsd = ml_collections.ConfigDict()
+  c.tsd.teacher_iterations = 1000   # phase 1 length; phase 2 (distillation) after it
+  c.tsd.student_lr = 1e-3
+  c.tsd.num_epochs = 5
+  c.tsd.num_minibatches = 4
+  c.tsd.max_grad_norm = 1.0
+  return c
+
+
+class ConfigError(ValueError):
+  """A configuration value outside what is allowed."""
+
+
+def _fail(key: str, value: Any, allowed: str) -> None:
+  raise ConfigError(f"config key {key!r} got {value!r}; allowed: {allowed}")
+
+
+def _int(c, key: str, low: int | None = None, what: str = "") -> None:
+  value = _get(c, key)
+  if isinstance(value, bool) or not isinstance(value, int):
+    _fail(key, value, "an integer" + (f" {what}" if what else ""))
+  if low is not None and value < low:
+    _fail(key, value, what or f"an integer >= {low}")
+
+
+def _float(c, key: str, low: float | None = None, high: float | None = None,
+           low_open: bool = False, what: str = "") -> None:
+  value = _get(c, key)
+  if isinstance(value, bool) or not isinstance(value, (int, float)):
+    _fail(key, value, "a number" + (f" {what}" if what else ""))
+  bad_low = low is not None and (value <= low if low_open else value < low)
+  bad_high = high is not None and value > high
+  if bad_low or bad_high:
+    _fail(key, value, what or f"a number in {'(' if low_open else '['}{low}, {high}]")
+
+
+def _choice(c, key: str, choices: Iterable[str]) -> None:
+  value = _get(c, key)
+  if value not in choices:
+    _fail(key, value, f"one of {list(choices)}")
+
+
+def _bool(c, key: str) -> None:
+  value = _get(c, key)
+  if not isinstance(value, bool):
+    _fail(key, value, "True or False")
+
+
+def _sizes(c, key: str) -> None:
+  value = _get(c, key)
+  if (not isinstance(value, (tuple, list)) or not value
+      or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)):
+    _fail(key, value, "a non-empty tuple of positive integers (layer sizes)")
+
+
+def _get(c, key: str):
+  node = c
+  for part in key.split("."):
+    if part not in node:
+      raise ConfigError(f"config key {key!r} is missing")
+    node = node[part]
+  return node
+
+
+def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+  """Checks every training key; returns `config` so calls can be chained."""
+  c = config
+  if not isinstance(_get(c, "env.name"), str):
+    _fail("env.name", c.env.name, "a registered task name (string)")
+  _int(c, "env.episode_length", what="-1 (the env's own) or a positive integer")
+  if c.env.episode_length == 0 or c.env.episode_length < -1:
+    _fail("env.episode_length", c.env.episode_length, "-1 (the env's own) or an integer >= 1")
+  _choice(c, "algorithm", ALGORITHMS)
+  for key in ("num_envs", "num_steps", "num_iterations", "num_seeds"):
+    _int(c, key, low=1)
+  _int(c, "seed", low=0)
+  _int(c, "num_devices", what="-1 (all local devices) or an integer >= 1")
+  if c.num_devices == 0 or c.num_devices < -1:
+    _fail("num_devices", c.num_devices, "-1 (all local devices) or an integer >= 1")
+  _bool(c, "normalize_observations")
+  _bool(c, "symmetric_critic")
+
+  for key in ("policy_encoder", "policy_head", "value_encoder", "value_head"):
+    _sizes(c, f"network.{key}")
+  _float(c, "network.init_std", low=0.0, low_open=True, what="a number > 0")
+
+  p = "ppo."
+  _float(c, p + "learning_rate", low=0.0, low_open=True, what="a number > 0")
+  _choice(c, p + "lr_schedule", LR_SCHEDULES)
+  _float(c, p + "desired_kl", low=0.0, low_open=True, what="a number > 0")
+  _float(c, p + "lr_factor", low=1.0, low_open=True, what="a number > 1")
+  _float(c, p + "lr_min", low=0.0, low_open=True, what="a number > 0")
+  _float(c, p + "lr_max", low=0.0, low_open=True, what="a number > 0")
+  if c.ppo.lr_min > c.ppo.lr_max:
+    _fail("ppo.lr_min", c.ppo.lr_min, f"a number <= ppo.lr_max ({c.ppo.lr_max})")
+  _int(c, p + "num_epochs", low=1)
+  _int(c, p + "num_minibatches", low=1)
+  _float(c, p + "gamma", low=0.0, high=1.0)
+  _float(c, p + "gae_lambda", low=0.0, high=1.0)
+  _float(c, p + "clip_eps", low=0.0, low_open=True, what="a number > 0")
+  _float(c, p + "value_clip", what="a number (<= 0 turns value clipping off)")
+  _float(c, p + "value_coef", low=0.0, what="a number >= 0")
+  _float(c, p + "entropy_coef", low=0.0, what="a number >= 0")
+  _float(c, p + "max_grad_norm", low=0.0, low_open=True, what="a number > 0")
+  for key in ("normalize_advantages", "normalize_rewards", "bootstrap_timeouts"):
+    _bool(c, p + key)
+  batch = c.num_envs * c.num_steps
+  if batch % c.ppo.num_minibatches:
+    _fail("ppo.num_minibatches", c.ppo.num_minibatches,
+          f"a divisor of num_envs * num_steps = {batch}")
+
+  s = "srl."
+  _choice(c, s + "method", SRL_METHODS)
+  _float(c, s + "coef", low=0.0, what="a number >= 0 (lambda)")
+  _int(c, s + "interval", low=1, what="an integer >= 1 (PPO iterations)")
+  _float(c, s + "data_proportion", low=0.0, high=1.0, low_open=True)
+  _choice(c, s + "target_encoder", TARGET_ENCODERS)
+  _float(c, s + "augment.mask_prob", low=0.0, high=1.0)
+  _float(c, s + "augment.noise_std", low=0.0, what="a number >= 0")
+  _float(c, s + "augment.scale_low", low=0.0, what="a number >= 0")
+  _float(c, s + "augment.scale_high", low=0.0, what="a number >= 0")
+  if c.srl.augment.scale_low > c.srl.augment.scale_high:
+    _fail("srl.augment.scale_low", c.srl.augment.scale_low,
+          f"a number <= srl.augment.scale_high ({c.srl.augment.scale_high})")
+  terms = _get(c, s + "pvp.privileged_terms")
+  if (not isinstance(terms, (tuple, list)) or not terms
+      or not all(isinstance(t, str) for t in terms)):
+    _fail("srl.pvp.privileged_terms", terms,
+          "a non-empty tuple of observation term names of privileged_state")
+  _bool(c, s + "pvp.next_step_privileged")
+  _int(c, s + "pvp.predictor_hidden", low=1)
+  _float(c, s + "pvp.loss_scale", low=0.0, low_open=True, what="a number > 0")
+  augs = _get(c, s + "simsiam.augmentations")
+  if (not isinstance(augs, (tuple, list)) or len(augs) != 2
+      or not all(a in AUGMENTATIONS for a in augs)):
+    _fail("srl.simsiam.augmentations", augs,
+          f"a pair of augmentation names from {list(AUGMENTATIONS)}")
+  _int(c, s + "simsiam.predictor_hidden", low=1)
+  _float(c, s + "simsiam.loss_scale", low=0.0, low_open=True, what="a number > 0")
+  _int(c, s + "spr.horizon", low=1, what="an integer >= 1 (K prediction steps)")
+  if c.srl.method == "spr" and c.srl.spr.horizon >= c.num_steps:
+    _fail("srl.spr.horizon", c.srl.spr.horizon,
+          f"an integer < num_steps ({c.num_steps}): windows of K+1 steps come from one rollout")
+  _float(c, s + "spr.tau", low=0.0, high=1.0)
+  _choice(c, s + "spr.augmentation", AUGMENTATIONS)
+  _int(c, s + "spr.transition_hidden", low=1)
+  _int(c, s + "spr.projector_dim", low=1)
+  _bool(c, s + "spr.average_over_horizon")
+  _int(c, s + "vae.latent_dim", low=1)
+  _sizes(c, s + "vae.decoder_hidden")
+  _float(c, s + "vae.beta", low=0.0, what="a number >= 0")
+  if (c.srl.method == "pvp" and c.srl.target_encoder == "value" and c.symmetric_critic):
+    _fail("srl.target_encoder", "value",
+          "'policy' when symmetric_critic is True (a proprio-only critic has no "
+          "privileged part for PvP's full view)")
+
+  _int(c, "tsd.teacher_iterations", low=0)
+  _float(c, "tsd.student_lr", low=0.0, low_open=True, what="a number > 0")
+  _int(c, "tsd.num_epochs", low=1)
+  _int(c, "tsd.num_minibatches", low=1)
+  _float(c, "tsd.max_grad_norm", low=0.0, low_open=True, what="a number > 0")
+  if c.algorithm == "tsd":
+    if c.srl.method != "none":
+      _fail("srl.method", c.srl.method, "'none' when algorithm is 'tsd'")
+    if c.symmetric_critic:
+      _fail("symmetric_critic", True, "False when algorithm is 'tsd'")
+    if batch % c.tsd.num_minibatches:
+      _fail("tsd.num_minibatches", c.tsd.num_minibatches,
+            f"a divisor of num_envs * num_steps = {batch}")
+  return config
+
+
+def tiny_config(method: str = "none", num_envs: int = 8, num_steps: int = 8,
+                num_seeds: int = 1) -> ml_collections.ConfigDict:
+  """Tiny networks and batches for tests and smoke runs (pointmass task by default)."""
+  c = default_config()
+  c.num_envs, c.num_steps, c.num_seeds = num_envs, num_steps, num_seeds
+  c.network.policy_encoder = c.network.value_encoder = (32, 16)
+  c.network.policy_head = c.network.value_head = (16,)
+  c.srl.pvp.predictor_hidden = c.srl.simsiam.predictor_hidden = 32
+  c.srl.spr.transition_hidden, c.srl.spr.projector_dim, c.srl.spr.horizon = 32, 16, 3
+  c.srl.vae.latent_dim, c.srl.vae.decoder_hidden = 8, (16,)
+  c.tsd.teacher_iterations = 1
+  if method == "tsd":
+    c.algorithm = "tsd"
+  elif method == "symmetric":
+    c.symmetric_critic = True
+  else:
+    c.srl.method = method
+  return c

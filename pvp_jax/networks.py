@@ -1,0 +1,104 @@
+"""Actor-critic networks of the paper's architecture table (Flax linen).
+
+Policy: encoder obs->512-ELU-256-ELU-128 (no output activation, SRL attaches here),
+head 128->128-ELU->A, Gaussian with a learnable state-independent log-std.
+Value: encoder of the same shape on the critic input, head 128->128-ELU->1. The paper
+table lists Linear(256, 128) as the first value-head layer, which cannot follow a 128-d
+encoder; like the reference code we use 128.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+Params = Any
+
+
+class MLP(nn.Module):
+  """Dense layers with ELU between them (and after the last if `activate_final`)."""
+
+  features: Sequence[int]
+  activate_final: bool = False
+
+  @nn.compact
+  def __call__(self, x):
+    for i, size in enumerate(self.features):
+      x = nn.Dense(size, name=f"dense_{i}")(x)
+      if i < len(self.features) - 1 or self.activate_final:
+        x = nn.elu(x)
+    return x
+
+
+@dataclasses.dataclass(frozen=True)
+class ActorCritic:
+  """The four MLPs of the agent and pure functions over their params dict.
+
+  params = {'policy_encoder', 'policy_head', 'value_encoder', 'value_head', 'log_std'}.
+  """
+
+  actor_dim: int
+  critic_dim: int
+  action_dim: int
+  policy_encoder_sizes: tuple[int, ...] = (512, 256, 128)
+  policy_head_sizes: tuple[int, ...] = (128,)
+  value_encoder_sizes: tuple[int, ...] = (512, 256, 128)
+  value_head_sizes: tuple[int, ...] = (128,)
+  init_std: float = 1.0
+
+  @property
+  def modules(self) -> dict[str, MLP]:
+    return {
+        "policy_encoder": MLP(self.policy_encoder_sizes),
+        # ELU after the encoder output is not in the table: the head starts linear.
+        "policy_head": MLP(tuple(self.policy_head_sizes) + (self.action_dim,)),
+        "value_encoder": MLP(self.value_encoder_sizes),
+        "value_head": MLP(tuple(self.value_head_sizes) + (1,)),
+    }
+
+  @property
+  def policy_feature_dim(self) -> int:
+    return self.policy_encoder_sizes[-1]
+
+  @property
+  def value_feature_dim(self) -> int:
+    return self.value_encoder_sizes[-1]
+
+  def init(self, rng: jax.Array) -> Params:
+    keys = jax.random.split(rng, 4)
+    m = self.modules
+    return {
+        "policy_encoder": m["policy_encoder"].init(keys[0], jnp.zeros((1, self.actor_dim))),
+        "policy_head": m["policy_head"].init(keys[1], jnp.zeros((1, self.policy_feature_dim))),
+        "value_encoder": m["value_encoder"].init(keys[2], jnp.zeros((1, self.critic_dim))),
+        "value_head": m["value_head"].init(keys[3], jnp.zeros((1, self.value_feature_dim))),
+        "log_std": jnp.full((self.action_dim,), math.log(self.init_std), jnp.float32),
+    }
+
+  def encode(self, name: str, encoder_params: Params, x: jax.Array) -> jax.Array:
+    """Features of encoder `name` ('policy_encoder' | 'value_encoder')."""
+    return self.modules[name].apply(encoder_params, x)
+
+  def policy_mean(self, params: Params, actor_obs: jax.Array) -> jax.Array:
+    z = self.encode("policy_encoder", params["policy_encoder"], actor_obs)
+    return self.modules["policy_head"].apply(params["policy_head"], z)
+
+  def value(self, params: Params, critic_obs: jax.Array) -> jax.Array:
+    z = self.encode("value_encoder", params["value_encoder"], critic_obs)
+    return self.modules["value_head"].apply(params["value_head"], z)[..., 0]
+
+
+def make_actor_critic(network_config, actor_dim: int, critic_dim: int,
+                      action_dim: int) -> ActorCritic:
+  return ActorCritic(
+      actor_dim=actor_dim, critic_dim=critic_dim, action_dim=action_dim,
+      policy_encoder_sizes=tuple(network_config.policy_encoder),
+      policy_head_sizes=tuple(network_config.policy_head),
+      value_encoder_sizes=tuple(network_config.value_encoder),
+      value_head_sizes=tuple(network_config.value_head),
+      init_std=float(network_config.init_std))

@@ -1,0 +1,86 @@
+"""State representation learning methods behind one interface.
+
+Every method is an `SRLMethod`:
+  state = method.init(rng, dims, encoder_params)              -> SRLState(params, extra)
+  loss, (extra, aux) = method.loss(params, extra, encode, encoder_params, batch, rng, mask)
+  extra = method.post_update(extra, params, encoder_params)  (after each applied step)
+`params` are trained by gradient together with the encoder; `extra` is state that is
+not (BatchNorm statistics, EMA targets). `encode(encoder_params, x) -> z` is the
+target encoder (policy or value) whose parameters the SRL gradient also moves. `mask`
+[B] is the data-proportion Bernoulli mask: the loss is a mean over kept samples.
+
+Batch keys a method reads (the trainer builds only what `method.batch_keys` names):
+  'x'            encoder input as the agent sees it in rollouts        [B, D]
+  'view_full'    PvP view s = [o ; privileged part]                   [B, D]
+  'view_masked'  PvP view s~ = [o ; 0]                                [B, D]
+  'seq_x', 'seq_action', 'seq_valid'  SPR windows [B, K+1, D], [B, K, A], [B]
+
+The trainer adds the loss as  L_RL + 1(T) * coef * L_SRL.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+EncodeFn = Callable[[Any, jax.Array], jax.Array]
+
+
+@struct.dataclass
+class SRLState:
+  params: Any
+  extra: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class SRLDims:
+  input_dim: int    # encoder input size
+  feature_dim: int  # encoder output size
+  action_dim: int
+
+
+class SRLMethod:
+  """Base of all methods; subclasses override init and loss (and post_update)."""
+
+  name: str = ""
+  batch_keys: tuple[str, ...] = ("x",)
+  sequence_horizon: int = 0  # K > 0: the trainer builds windows of K + 1 steps
+
+  def init(self, rng: jax.Array, dims: SRLDims, encoder_params: Any) -> SRLState:
+    raise NotImplementedError
+
+  def loss(self, params, extra, encode: EncodeFn, encoder_params, batch: dict,
+           rng: jax.Array, mask: jax.Array) -> tuple[jax.Array, tuple[Any, dict]]:
+    raise NotImplementedError
+
+  def post_update(self, extra, params, encoder_params):
+    return extra
+
+
+def masked_mean(values: jax.Array, mask: jax.Array) -> jax.Array:
+  mask = mask.astype(values.dtype)
+  return jnp.sum(values * mask) / jnp.maximum(jnp.sum(mask), 1.0)
+
+
+def make_method(srl_config) -> SRLMethod | None:
+  """The method named by `srl_config.method` ('none' -> None)."""
+  from pvp_jax.srl import pvp, simsiam, spr, vae  # noqa: PLC0415 (avoid import cycle)
+  builders = {
+      "pvp": lambda c: pvp.PvP(c.pvp),
+      "simsiam": lambda c: simsiam.SimSiam(c.simsiam, c.augment),
+      "spr": lambda c: spr.SPR(c.spr, c.augment),
+      "vae": lambda c: vae.VAE(c.vae),
+  }
+  if srl_config.method == "none":
+    return None
+  if srl_config.method not in builders:
+    raise ValueError(f"config key 'srl.method' got {srl_config.method!r}; allowed: "
+                     f"{['none'] + sorted(builders)}")
+  return builders[srl_config.method](srl_config)
+
+
+METHOD_NAMES = ("none", "pvp", "simsiam", "spr", "vae")

@@ -1,0 +1,82 @@
+"""SimSiam (Chen & He 2021) on observations: two augmented views, a shared predictor
+128->512 (no bias)->BatchNorm->ReLU->512->128, symmetric negative cosine with
+stop-gradient. PvP reuses the predictor and the loss with other views."""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
+from pvp_jax.srl.augmentations import make_augmentation
+
+
+class Predictor(nn.Module):
+  hidden: int
+  out: int
+
+  @nn.compact
+  def __call__(self, z, mask=None):
+    h = nn.Dense(self.hidden, use_bias=False)(z)
+    # Train-mode BatchNorm: statistics of the kept samples of this minibatch.
+    h = nn.BatchNorm(use_running_average=False, momentum=0.9)(
+        h, mask=None if mask is None else mask[:, None])
+    return nn.Dense(self.out)(nn.relu(h))
+
+
+class SiamesePredictor(nn.Module):
+  """One predictor applied to both views (shared parameters, BN stats per call)."""
+  hidden: int
+  out: int
+
+  @nn.compact
+  def __call__(self, z1, z2, mask=None):
+    predictor = Predictor(self.hidden, self.out)
+    return predictor(z1, mask), predictor(z2, mask)
+
+
+def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
+  """D(p, z) = -cos(p, z) per sample; z is detached (stop-gradient)."""
+  z = jax.lax.stop_gradient(z)
+  p = p / jnp.maximum(jnp.linalg.norm(p, axis=-1, keepdims=True), 1e-8)
+  z = z / jnp.maximum(jnp.linalg.norm(z, axis=-1, keepdims=True), 1e-8)
+  return -jnp.sum(p * z, axis=-1)
+
+
+def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
+  module = SiamesePredictor(hidden, feature_dim)
+  z = jnp.zeros((2, feature_dim))
+  variables = module.init(rng, z, z)
+  return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
+
+
+def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask):
+  """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
+  module = SiamesePredictor(hidden, z1.shape[-1])
+  (p1, p2), updates = module.apply({"params": params, **extra}, z1, z2, mask,
+                                   mutable=["batch_stats"])
+  per_sample = negative_cosine(p1, z2) + negative_cosine(p2, z1)
+  loss = scale * masked_mean(per_sample, mask)
+  cos = -0.5 * masked_mean(per_sample, mask)
+  return loss, ({"batch_stats": updates["batch_stats"]}, {"cosine": cos})
+
+
+class SimSiam(SRLMethod):
+  name = "simsiam"
+  batch_keys = ("x",)
+
+  def __init__(self, config, augment_config):
+    self.hidden = int(config.predictor_hidden)
+    self.scale = float(config.loss_scale)
+    self.augment = tuple(make_augmentation(a, augment_config) for a in config.augmentations)
+
+  def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
+    return init_predictor(rng, self.hidden, dims.feature_dim)
+
+  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+    k1, k2 = jax.random.split(rng)
+    x = batch["x"]
+    z1 = encode(encoder_params, self.augment[0](k1, x))
+    z2 = encode(encoder_params, self.augment[1](k2, x))
+    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, mask)

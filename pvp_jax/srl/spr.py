@@ -1,0 +1,115 @@
+"""SPR (Schwarzer et al. 2021): K-step latent rollout conditioned on actions, matched to
+an EMA target encoder + projector under stop-gradient.
+
+z_0 = f(aug(o_t)), z_{k} = T([z_{k-1}; a_{t+k-1}]) with T = Linear(F+A, 512)-ReLU-
+Linear(512, F); y_k = q(g(z_k)) with projector g: F->256 and predictor q: 256->256-ReLU->256;
+target t_k = g'(f'(aug(o_{t+k}))), (f', g') an EMA of (f, g) with rate tau.
+Loss per window = sum_k || y_k/|y_k| - t_k/|t_k| ||^2 (mean over k with
+`average_over_horizon`); windows that cross an episode end are masked out by the trainer
+(`seq_valid`). The reference code uses tau = 0 (a copy); the paper says EMA: default 0.99.
+"""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
+from pvp_jax.srl.augmentations import make_augmentation
+
+
+class Transition(nn.Module):
+  hidden: int
+  out: int
+
+  @nn.compact
+  def __call__(self, z, a):
+    h = nn.relu(nn.Dense(self.hidden)(jnp.concatenate([z, a], axis=-1)))
+    return nn.Dense(self.out)(h)
+
+
+class Projector(nn.Module):
+  dim: int
+
+  @nn.compact
+  def __call__(self, z):
+    return nn.Dense(self.dim)(z)
+
+
+class OnlinePredictor(nn.Module):
+  dim: int
+
+  @nn.compact
+  def __call__(self, y):
+    return nn.Dense(self.dim)(nn.relu(nn.Dense(self.dim)(y)))
+
+
+def _normalize(v):
+  return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-8)
+
+
+def window_valid(dones: jax.Array, horizon: int) -> jax.Array:
+  """dones [T, N] -> valid [T, N]: a window starting at t holds t..t+K inside the
+  rollout and no episode end at steps t..t+K-1 (an end at t+k-1 makes o_{t+k} a reset)."""
+  num_steps = dones.shape[0]
+  padded = jnp.concatenate([dones, jnp.zeros((horizon,) + dones.shape[1:], dones.dtype)])
+  ends = sum(padded[k:k + num_steps] for k in range(horizon))
+  inside = jnp.arange(num_steps) + horizon <= num_steps - 1
+  return (ends == 0) & inside.reshape((num_steps,) + (1,) * (dones.ndim - 1))
+
+
+class SPR(SRLMethod):
+  name = "spr"
+  batch_keys = ("seq_x", "seq_action", "seq_valid")
+
+  def __init__(self, config, augment_config):
+    self.sequence_horizon = int(config.horizon)
+    self.tau = float(config.tau)
+    self.hidden = int(config.transition_hidden)
+    self.proj_dim = int(config.projector_dim)
+    self.average = bool(config.average_over_horizon)
+    self.augment = make_augmentation(config.augmentation, augment_config)
+
+  def _modules(self, feature_dim):
+    return (Transition(self.hidden, feature_dim), Projector(self.proj_dim),
+            OnlinePredictor(self.proj_dim))
+
+  def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
+    transition, projector, predictor = self._modules(dims.feature_dim)
+    k1, k2, k3 = jax.random.split(rng, 3)
+    z = jnp.zeros((1, dims.feature_dim))
+    params = {
+        "transition": transition.init(k1, z, jnp.zeros((1, dims.action_dim))),
+        "projector": projector.init(k2, z),
+        "predictor": predictor.init(k3, jnp.zeros((1, self.proj_dim))),
+    }
+    extra = {"target_encoder": encoder_params, "target_projector": params["projector"]}
+    return SRLState(params=params, extra=jax.tree.map(jnp.array, extra))
+
+  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+    seq_x, seq_a = batch["seq_x"], batch["seq_action"]
+    feature_dim = encode(encoder_params, seq_x[:1, 0]).shape[-1]
+    transition, projector, predictor = self._modules(feature_dim)
+    horizon = seq_a.shape[1]
+    keys = jax.random.split(rng, horizon + 1)
+    z = encode(encoder_params, self.augment(keys[0], seq_x[:, 0]))
+    per_step = []
+    for k in range(1, horizon + 1):
+      z = transition.apply(params["transition"], z, seq_a[:, k - 1])
+      y = predictor.apply(params["predictor"], projector.apply(params["projector"], z))
+      target = projector.apply(extra["target_projector"], encode(
+          extra["target_encoder"], self.augment(keys[k], seq_x[:, k])))
+      target = jax.lax.stop_gradient(target)
+      per_step.append(jnp.sum((_normalize(y) - _normalize(target)) ** 2, axis=-1))
+    per_sample = jnp.stack(per_step, axis=-1)
+    per_sample = per_sample.mean(-1) if self.average else per_sample.sum(-1)
+    keep = mask * batch["seq_valid"].astype(mask.dtype)
+    aux = {"valid_fraction": jnp.mean(batch["seq_valid"].astype(jnp.float32))}
+    return masked_mean(per_sample, keep), (extra, aux)
+
+  def post_update(self, extra, params, encoder_params):
+    ema = lambda t, o: self.tau * t + (1.0 - self.tau) * o  # noqa: E731
+    return {"target_encoder": jax.tree.map(ema, extra["target_encoder"], encoder_params),
+            "target_projector": jax.tree.map(ema, extra["target_projector"],
+                                             params["projector"])}

@@ -1,0 +1,71 @@
+"""VAE on the policy (or value) encoder: mu / log-var heads F->latent, decoder
+latent->256-ReLU->256-ReLU->input dim, reconstructing the encoder's input observation
+(the reference code reconstructs the encoder features, a collapse risk; the paper's
+loss reconstructs the observation). Loss = MSE (mean over input dims) + beta * KL
+(closed form, mean over latent dims), both per sample, so lambda and beta do not scale
+with observation size."""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
+
+
+def gaussian_kl_to_standard(mu: jax.Array, logvar: jax.Array) -> jax.Array:
+  """KL(N(mu, exp(logvar)) || N(0, I)) summed over the last axis (closed form)."""
+  return 0.5 * jnp.sum(mu ** 2 + jnp.exp(logvar) - 1.0 - logvar, axis=-1)
+
+
+class VAEHeads(nn.Module):
+  latent_dim: int
+  decoder_hidden: tuple[int, ...]
+  out_dim: int
+
+  def setup(self):
+    self.mu = nn.Dense(self.latent_dim)
+    self.logvar = nn.Dense(self.latent_dim)
+    self.decoder = [nn.Dense(h) for h in self.decoder_hidden] + [nn.Dense(self.out_dim)]
+
+  def encode(self, features):
+    return self.mu(features), self.logvar(features)
+
+  def decode(self, z):
+    for layer in self.decoder[:-1]:
+      z = nn.relu(layer(z))
+    return self.decoder[-1](z)
+
+  def __call__(self, features, eps):
+    mu, logvar = self.encode(features)
+    z = mu + jnp.exp(0.5 * logvar) * eps
+    return self.decode(z), mu, logvar
+
+
+class VAE(SRLMethod):
+  name = "vae"
+  batch_keys = ("x",)
+
+  def __init__(self, config):
+    self.latent_dim = int(config.latent_dim)
+    self.decoder_hidden = tuple(int(h) for h in config.decoder_hidden)
+    self.beta = float(config.beta)
+
+  def _module(self, out_dim):
+    return VAEHeads(self.latent_dim, self.decoder_hidden, out_dim)
+
+  def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
+    module = self._module(dims.input_dim)
+    params = module.init(rng, jnp.zeros((1, dims.feature_dim)), jnp.zeros((1, self.latent_dim)))
+    return SRLState(params=params, extra={})
+
+  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+    x = batch["x"]
+    features = encode(encoder_params, x)
+    eps = jax.random.normal(rng, features.shape[:-1] + (self.latent_dim,))
+    recon, mu, logvar = self._module(x.shape[-1]).apply(params, features, eps)
+    recon_loss = jnp.mean((recon - jax.lax.stop_gradient(x)) ** 2, axis=-1)
+    kl = gaussian_kl_to_standard(mu, logvar) / self.latent_dim
+    loss = masked_mean(recon_loss + self.beta * kl, mask)
+    return loss, (extra, {"recon": masked_mean(recon_loss, mask), "kl": masked_mean(kl, mask)})

@@ -1,0 +1,702 @@
+"""The fused PPO + SRL training core: one jitted program per chunk of iterations.
+
+  trainer = make_trainer(config, env=None)       # env built from config.env when None
+  state = trainer.init(rng=None)                  # rng None: PRNGKey(config.seed)
+  state, metrics = trainer.run(state, n)          # n iterations in one jitted lax.scan
+  act = trainer.policy_fn(trainer.deploy_params(state, seed=0))
+  action = act(proprio_obs)                       # deterministic, raw proprio in
+
+`metrics` is a dict of arrays [num_seeds, n] (see `Trainer.run`). One iteration
+(`train_step`) = rollout (lax.scan over num_steps of the vmapped env) -> reward
+normalisation -> time-out bootstrap -> GAE -> epochs x minibatches of PPO (+SRL)
+updates. All seeds run in one program: the learner state carries a leading seed axis
+and is vmapped; the env batch is flat [num_seeds * num_envs] (so a domain-randomised
+env gives every seed its own slice of models). Data parallel: the env axis is sharded
+over a 1-D device mesh ('data') by jax.jit shardings; parameters are replicated and
+XLA all-reduces the gradients (GSPMD), so 1 and D devices compute the same numbers.
+
+SRL gate: the SRL term is on in iterations with iteration % srl.interval == 0. With
+interval > 1 the step holds two update branches under lax.cond on the (seed-shared)
+iteration: the off branch never touches the SRL parameters, their optimiser state or
+EMA targets (and skips the SRL compute).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+from brax.envs.base import State as EnvState
+from brax.envs.base import Wrapper
+from brax.envs.wrappers import training as brax_training
+from brax.training.acme import running_statistics
+from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from pvp_jax import ppo, tsd
+from pvp_jax.config import validate
+from pvp_jax.gae import bootstrap_timeouts, compute_gae
+from pvp_jax.networks import ActorCritic, make_actor_critic
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState, make_method
+from pvp_jax.srl.pvp import privileged_indices
+from pvp_jax.srl.spr import window_valid
+
+
+
+# --------------------------------------------------------------------------- state
+
+
+@struct.dataclass
+class LearnerState:
+  """Everything one seed's learner needs to resume exactly (leading seed axis in
+  TrainState). Optional parts are None when their feature is off."""
+  params: Any                 # actor-critic params (the tsd teacher in algorithm 'tsd')
+  opt_state: Any
+  lr: jax.Array               # adaptive learning rate (shared by PPO and SRL Adams)
+  rng: jax.Array
+  obs_norm: Any = None        # brax running_statistics over {'state', 'privileged_state'}
+  reward_norm: Any = None     # ppo.RewardNormState
+  srl: Any = None             # SRLState (params + BatchNorm stats / EMA targets)
+  srl_opt_state: Any = None
+  student: Any = None         # tsd student actor params
+  student_opt_state: Any = None
+
+
+@struct.dataclass
+class TrainState:
+  learner: LearnerState       # leaves [num_seeds, ...]
+  env_state: EnvState         # leaves [num_seeds * num_envs, ...]
+  iteration: jax.Array        # int32 scalar shared by the seeds
+
+
+class FinalObsWrapper(Wrapper):
+  """Keeps the observation of the step before Brax's AutoResetWrapper replaces it with
+  the reset observation, as info['final_obs']: V(s_T) of a time-out needs it."""
+
+  def reset(self, rng):
+    state = self.env.reset(rng)
+    state.info["final_obs"] = state.obs
+    return state
+
+  def step(self, state, action):
+    state = self.env.step(state, action)
+    state.info["final_obs"] = state.obs
+    return state
+
+
+def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
+  """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
+  With domain randomisation every one of the num_seeds * num_envs envs gets its own
+  model (so seeds see different slices)."""
+  randomization_fn = getattr(env, "randomization_fn", None)
+  if randomization_fn is None:
+    wrapped = brax_training.VmapWrapper(env)
+  else:
+    rng = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), num_envs_total)
+    wrapped = brax_training.DomainRandomizationVmapWrapper(
+        env, lambda sys: randomization_fn(sys, rng))
+  wrapped = brax_training.EpisodeWrapper(wrapped, episode_length, action_repeat=1)
+  return brax_training.AutoResetWrapper(FinalObsWrapper(wrapped))
+
+
+# --------------------------------------------------------------------------- trainer
+
+
+@dataclasses.dataclass
+class Trainer:
+  """Built by `make_trainer`; see the module docstring for the API."""
+
+  config: ml_collections.ConfigDict
+  env: Any
+  wrapped_env: Any
+  net: ActorCritic
+  method: SRLMethod | None
+  mesh: Mesh
+  proprio_dim: int
+  privileged_dim: int
+  pvp_indices: np.ndarray | None
+  student_net: ActorCritic | None
+  _run_cache: dict = dataclasses.field(default_factory=dict)
+
+  # ---- sizes and flags
+  @property
+  def num_seeds(self) -> int:
+    return int(self.config.num_seeds)
+
+  @property
+  def num_envs(self) -> int:
+    return int(self.config.num_envs)
+
+  @property
+  def is_tsd(self) -> bool:
+    return self.config.algorithm == "tsd"
+
+  @property
+  def pvp_policy_slot(self) -> bool:
+    """The actor input carries PvP's zero slot (PvP on the policy encoder)."""
+    return self.method is not None and self.method.name == "pvp" and (
+        self.config.srl.target_encoder == "policy")
+
+  @property
+  def encoder_key(self) -> str:
+    return "policy_encoder" if self.config.srl.target_encoder == "policy" else "value_encoder"
+
+  # ---- observations
+  def normalize(self, obs_norm, obs):
+    if obs_norm is None:
+      return obs
+    return running_statistics.normalize(obs, obs_norm)
+
+  def actor_input(self, nobs) -> jax.Array:
+    if self.is_tsd:
+      return nobs["privileged_state"]  # the teacher
+    proprio = nobs["state"]
+    if self.pvp_policy_slot:
+      zeros = jnp.zeros(proprio.shape[:-1] + (len(self.pvp_indices),), proprio.dtype)
+      return jnp.concatenate([proprio, zeros], axis=-1)
+    return proprio
+
+  def critic_input(self, nobs) -> jax.Array:
+    return nobs["state"] if self.config.symmetric_critic else nobs["privileged_state"]
+
+  # ---- init
+  def init(self, rng: jax.Array | None = None) -> TrainState:
+    """Fresh state for all seeds; seed i's networks and envs come from split(rng)[i]."""
+    if rng is None:
+      rng = jax.random.PRNGKey(int(self.config.seed))
+    seed_keys = jax.random.split(rng, self.num_seeds)
+    learner = jax.jit(jax.vmap(self._init_learner))(seed_keys)
+    env_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 7), self.num_envs))(
+        seed_keys).reshape(self.num_seeds * self.num_envs, -1)
+    env_state = jax.jit(self.wrapped_env.reset)(env_keys)
+    state = TrainState(learner=learner, env_state=env_state,
+                       iteration=jnp.zeros((), jnp.int32))
+    return jax.device_put(state, self._state_shardings(state))
+
+  def _init_learner(self, rng) -> LearnerState:
+    k_net, k_srl, k_student, k_rng = jax.random.split(rng, 4)
+    params = self.net.init(k_net)
+    lr = jnp.asarray(self.config.ppo.learning_rate, jnp.float32)
+    opt = ppo.make_optimizer(float(self.config.ppo.learning_rate),
+                             float(self.config.ppo.max_grad_norm))
+    fields = dict(params=params, opt_state=opt.init(params), lr=lr, rng=k_rng)
+    if self.config.normalize_observations:
+      spec = {"state": jnp.zeros((self.proprio_dim,)),
+              "privileged_state": jnp.zeros((self.privileged_dim,))}
+      fields["obs_norm"] = running_statistics.init_state(spec)
+    if self.config.ppo.normalize_rewards:
+      fields["reward_norm"] = ppo.reward_norm_init(self.num_envs)
+    if self.method is not None:
+      srl_state = self.method.init(k_srl, self._srl_dims(), params[self.encoder_key])
+      fields["srl"] = srl_state
+      fields["srl_opt_state"] = ppo.make_optimizer(
+          float(self.config.ppo.learning_rate), None).init(srl_state.params)
+    if self.is_tsd:
+      student = tsd.init_student(self.student_net, k_student)
+      fields["student"] = student
+      fields["student_opt_state"] = self._student_optimizer().init(student)
+    return LearnerState(**fields)
+
+  def _srl_dims(self) -> SRLDims:
+    if self.encoder_key == "policy_encoder":
+      return SRLDims(self.net.actor_dim, self.net.policy_feature_dim, self.net.action_dim)
+    return SRLDims(self.net.critic_dim, self.net.value_feature_dim, self.net.action_dim)
+
+  def _student_optimizer(self):
+    return tsd.make_student_optimizer(float(self.config.tsd.student_lr),
+                                      float(self.config.tsd.max_grad_norm))
+
+  # ---- sharding
+  def _state_shardings(self, state: TrainState):
+    replicated = NamedSharding(self.mesh, P())
+    env_sharded = NamedSharding(self.mesh, P("data"))
+    return TrainState(
+        learner=jax.tree.map(lambda _: replicated, state.learner),
+        env_state=jax.tree.map(lambda _: env_sharded, state.env_state),
+        iteration=replicated)
+
+  def _constrain_envs(self, tree, axis: int):
+    """Shard axis `axis` (the per-seed env axis) of every leaf over the mesh."""
+    def constrain(x):
+      spec = [None] * x.ndim
+      spec[axis] = "data"
+      return jax.lax.with_sharding_constraint(x, NamedSharding(self.mesh, P(*spec)))
+    return jax.tree.map(constrain, tree)
+
+  # ---- public run
+  def run(self, state: TrainState, num_iterations: int) -> tuple[TrainState, dict]:
+    """`num_iterations` train steps in one jitted call (compiled once per distinct
+    count). Returns (state, metrics) with metrics[key] of shape [num_seeds, n]:
+      episode/return, episode/length, episode/count  (episodes finished this iteration;
+        return and length are NaN when none finished), env/<metric> (per-step means of
+        the env's metrics), reward/raw_mean, ppo/{policy_loss, value_loss, entropy, kl,
+        clip_fraction, grad_norm, lr, action_std}, srl/{loss, active, <method aux>},
+        learner/nonfinite_skips, iteration; with algorithm 'tsd' also
+        tsd/{distill_loss, phase}."""
+    num_iterations = int(num_iterations)
+    if num_iterations < 1:
+      raise ValueError(f"Trainer.run: num_iterations got {num_iterations}; allowed: >= 1")
+    if num_iterations not in self._run_cache:
+      shardings = self._state_shardings(state)
+      self._run_cache[num_iterations] = jax.jit(
+          functools.partial(self._run, num_iterations=num_iterations),
+          in_shardings=(shardings,), out_shardings=(shardings, None))
+    return self._run_cache[num_iterations](state)
+
+  def _run(self, state, num_iterations):
+    state, metrics = jax.lax.scan(lambda s, _: self.train_step(s), state, None,
+                                  length=num_iterations)
+    return state, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)
+
+  # ---- one iteration
+  def train_step(self, state: TrainState) -> tuple[TrainState, dict]:
+    """One PPO(+SRL) iteration for all seeds; pure, traced inside `run`'s jit."""
+    if not self.is_tsd:
+      return self._ppo_step(state)
+    # TSD: one rollout (teacher samples in phase 1, the student acts in phase 2; a
+    # traced switch so the env step compiles once), then lax.cond over the updates.
+    teacher_phase = state.iteration < int(self.config.tsd.teacher_iterations)
+    learner, env_state, traj, last_obs = self._rollout(state, student_acts=~teacher_phase)
+
+    def teacher_update(args):
+      learner, traj, last_obs = args
+      learner, metrics = self._ppo_update(state, learner, traj, last_obs)
+      return learner, {**metrics, "tsd/phase": jnp.zeros((self.num_seeds,))}
+
+    def student_update(args):
+      learner, traj, _ = args
+      learner, metrics = jax.vmap(self._distill_update)(learner, traj)
+      return learner, {**metrics, "tsd/phase": jnp.ones((self.num_seeds,))}
+
+    learner, update_metrics = _cond_with_metrics(teacher_phase, teacher_update, student_update,
+                                                 (learner, traj, last_obs))
+    metrics = {**self._rollout_metrics(traj), **update_metrics}
+    return self._next_state(state, learner, env_state, metrics)
+
+  def _ppo_step(self, state):
+    learner, env_state, traj, last_obs = self._rollout(state)
+    learner, update_metrics = self._ppo_update(state, learner, traj, last_obs)
+    metrics = {**self._rollout_metrics(traj), **update_metrics}
+    return self._next_state(state, learner, env_state, metrics)
+
+  def _ppo_update(self, state, learner, traj, last_obs):
+    """GAE + epochs x minibatches for all seeds, with the SRL interval gate."""
+    last_value = jax.vmap(lambda l, o: self.net.value(
+        l.params, self.critic_input(self.normalize(l.obs_norm, o))))(state.learner, last_obs)
+    on_branch = functools.partial(self._update_all, srl_on=True)
+    off_branch = functools.partial(self._update_all, srl_on=False)
+    args = (learner, traj, last_value)
+    if self.method is None:
+      return off_branch(args)
+    if int(self.config.srl.interval) == 1:
+      return on_branch(args)
+    gate = state.iteration % int(self.config.srl.interval) == 0
+    return _cond_with_metrics(gate, on_branch, off_branch, args)
+
+  def _next_state(self, state, learner, env_state, metrics):
+    metrics["iteration"] = jnp.full((self.num_seeds,), state.iteration, jnp.float32)
+    return TrainState(learner=learner, env_state=env_state,
+                      iteration=state.iteration + 1), metrics
+
+  # ---- rollout
+  def _seed_view(self, tree):
+    """[S*N, ...] -> [S, N, ...] (env axis sharded)."""
+    tree = jax.tree.map(lambda x: x.reshape((self.num_seeds, self.num_envs) + x.shape[1:]), tree)
+    return self._constrain_envs(tree, axis=1)
+
+  def _act(self, learner, obs, rng, student_acts):
+    """Per seed: raw obs dict [N, ...] -> (action, log_prob, mean, value). The PPO
+    policy samples; with `student_acts` (tsd phase 2) the student's mean action is
+    taken instead (DAgger data collection)."""
+    nobs = self.normalize(learner.obs_norm, obs)
+    mean = self.net.policy_mean(learner.params, self.actor_input(nobs))
+    log_std = learner.params["log_std"]
+    action = mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape)
+    log_prob = ppo.gaussian_log_prob(action, mean, log_std)
+    if student_acts is not None:
+      student = tsd.student_mean(self.student_net, learner.student, nobs["state"])
+      action = jnp.where(student_acts, student, action)
+    value = self.net.value(learner.params, self.critic_input(nobs))
+    return action, log_prob, mean, value
+
+  def _rollout(self, state: TrainState, student_acts=None):
+    """num_steps env steps for all seeds. Returns the learner (rng advanced), the env
+    state, the trajectory (leaves [S, T, N, ...]) and the last observation [S, N]."""
+    learner = state.learner
+    rngs = jax.vmap(lambda k: jax.random.split(k, self.config.num_steps + 1))(learner.rng)
+    learner = learner.replace(rng=rngs[:, 0])
+    step_keys = jnp.swapaxes(rngs[:, 1:], 0, 1)  # [T, S, 2]
+    want_next_priv = (self.method is not None and self.method.name == "pvp"
+                      and self.method.next_step_privileged)
+
+    def step(env_state, key):
+      obs = self._seed_view(env_state.obs)
+      action, log_prob, mean, value = jax.vmap(
+          functools.partial(self._act, student_acts=student_acts))(learner, obs, key)
+      next_state = self.wrapped_env.step(
+          env_state, action.reshape((self.num_seeds * self.num_envs,) + action.shape[2:]))
+      final_obs = self._seed_view(next_state.info["final_obs"])
+      final_value = jax.vmap(lambda l, o: self.net.value(
+          l.params, self.critic_input(self.normalize(l.obs_norm, o))))(learner, final_obs)
+      episode = next_state.info["episode_metrics"]
+      record = dict(
+          obs=obs, action=action, log_prob=log_prob, mean=mean, value=value,
+          reward=self._seed_view(next_state.reward), done=self._seed_view(next_state.done),
+          truncation=self._seed_view(next_state.info["truncation"]),
+          final_value=final_value,
+          episode_return=self._seed_view(episode["sum_reward"]),
+          episode_length=self._seed_view(episode["length"]),
+          env_metrics=self._seed_view(next_state.metrics))
+      if want_next_priv:
+        record["next_obs"] = final_obs
+      return next_state, record
+
+    env_state, traj = jax.lax.scan(step, state.env_state, step_keys)
+    traj = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), traj)  # [S, T, N, ...]
+    traj = self._constrain_envs(traj, axis=2)
+    return learner, env_state, traj, self._seed_view(env_state.obs)
+
+  def _rollout_metrics(self, traj) -> dict:
+    done = traj["done"]
+    count = done.sum(axis=(1, 2))
+    mean_at_done = lambda x: jnp.where(  # noqa: E731
+        count > 0, (x * done).sum(axis=(1, 2)) / jnp.maximum(count, 1), jnp.nan)
+    metrics = {"episode/return": mean_at_done(traj["episode_return"]),
+               "episode/length": mean_at_done(traj["episode_length"]),
+               "episode/count": count,
+               "reward/raw_mean": traj["reward"].mean(axis=(1, 2))}
+    for key, value in traj["env_metrics"].items():
+      metrics[f"env/{key}"] = value.mean(axis=(1, 2))
+    return metrics
+
+  # ---- PPO (+SRL) update, per seed
+  def _update_all(self, args, srl_on: bool):
+    learner, traj, last_value = args
+    return jax.vmap(functools.partial(self._update, srl_on=srl_on))(learner, traj, last_value)
+
+  def _update(self, learner: LearnerState, traj: dict, last_value, srl_on: bool):
+    cfg = self.config.ppo
+    num_steps, num_envs = traj["done"].shape
+    rewards = traj["reward"]
+    if cfg.normalize_rewards:
+      reward_norm, rewards = ppo.normalize_rewards(learner.reward_norm, rewards, traj["done"],
+                                                   float(cfg.gamma))
+      learner = learner.replace(reward_norm=reward_norm)
+    if cfg.bootstrap_timeouts:
+      rewards = bootstrap_timeouts(rewards, traj["truncation"], traj["final_value"],
+                                   float(cfg.gamma))
+    advantages, targets = compute_gae(rewards, traj["value"], traj["done"], last_value,
+                                      float(cfg.gamma), float(cfg.gae_lambda))
+    if cfg.normalize_advantages:
+      advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+    nobs = self.normalize(learner.obs_norm, traj["obs"])
+    flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
+    log_std = learner.params["log_std"]
+    samples = ppo.PPOBatch(
+        actor_obs=flat(self.actor_input(nobs)), critic_obs=flat(self.critic_input(nobs)),
+        action=flat(traj["action"]), log_prob=flat(traj["log_prob"]), mean=flat(traj["mean"]),
+        log_std=jnp.broadcast_to(log_std, (num_steps * num_envs,) + log_std.shape),
+        value=flat(traj["value"]), advantage=flat(advantages), target=flat(targets))
+    srl_data = None
+    if srl_on and self.method is not None:
+      next_nobs = self.normalize(learner.obs_norm, traj["next_obs"]) if "next_obs" in traj else None
+      srl_data = self._srl_data(nobs, traj, next_nobs)
+
+    def minibatch(learner, idx, key):
+      return self._minibatch_update(learner, samples, srl_data, idx, key, num_envs, srl_on)
+
+    learner, stats = _epochs(learner, minibatch, num_steps * num_envs, int(cfg.num_epochs),
+                             int(cfg.num_minibatches))
+    if self.config.normalize_observations:
+      learner = learner.replace(obs_norm=running_statistics.update(
+          learner.obs_norm, traj["obs"], std_min_value=1e-2))
+    metrics = _reduce_stats(stats)
+    metrics["ppo/lr"] = learner.lr
+    metrics["ppo/action_std"] = jnp.exp(learner.params["log_std"]).mean()
+    metrics["srl/active"] = jnp.asarray(float(srl_on and self.method is not None))
+    return learner, metrics
+
+  def _srl_data(self, nobs, traj, next_nobs) -> dict:
+    """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them)."""
+    if self.encoder_key == "policy_encoder":
+      x = self.actor_input(nobs)
+    else:
+      x = self.critic_input(nobs)
+    data = {"x": x, "action": traj["action"], "done": traj["done"]}
+    if self.method.name == "pvp":
+      # Same-time pairing by default; the reference code's o_t with priv_{t+1} on option.
+      priv_source = (next_nobs["privileged_state"] if self.method.next_step_privileged
+                     else nobs["privileged_state"])
+      part = priv_source[..., self.pvp_indices]
+      if self.encoder_key == "policy_encoder":
+        data["view_full"] = jnp.concatenate([nobs["state"], part], axis=-1)
+        data["view_masked"] = x
+      else:
+        priv = nobs["privileged_state"]
+        data["view_full"] = priv.at[..., self.pvp_indices].set(part)
+        data["view_masked"] = priv.at[..., self.pvp_indices].set(0.0)
+    if self.method.sequence_horizon:
+      data["valid"] = window_valid(traj["done"], self.method.sequence_horizon)
+    return data
+
+  def _srl_batch(self, srl_data, idx, num_envs) -> dict:
+    horizon = self.method.sequence_horizon
+    t, n = idx // num_envs, idx % num_envs
+    batch = {}
+    for key in self.method.batch_keys:
+      if key in ("x", "view_full", "view_masked"):
+        batch[key] = srl_data[key][t, n]
+    if horizon:
+      num_steps = srl_data["done"].shape[0]
+      ts = jnp.clip(t[:, None] + jnp.arange(horizon + 1)[None], 0, num_steps - 1)
+      batch["seq_x"] = srl_data["x"][ts, n[:, None]]
+      batch["seq_action"] = srl_data["action"][ts[:, :horizon], n[:, None]]
+      batch["seq_valid"] = srl_data["valid"][t, n]
+    return batch
+
+  def _minibatch_update(self, learner: LearnerState, samples, srl_data, idx, key,
+                        num_envs: int, srl_on: bool):
+    cfg = self.config.ppo
+    batch = jax.tree.map(lambda x: x[idx], samples)
+    use_srl = srl_on and self.method is not None
+    k_mask, k_srl = jax.random.split(key)
+    srl_batch = self._srl_batch(srl_data, idx, num_envs) if use_srl else None
+    mask = jax.random.bernoulli(k_mask, float(self.config.srl.data_proportion),
+                                idx.shape).astype(jnp.float32)
+
+    def loss_fn(params, srl_params):
+      mean = self.net.policy_mean(params, batch.actor_obs)
+      value = self.net.value(params, batch.critic_obs)
+      losses = ppo.ppo_losses(mean, params["log_std"], value, batch, float(cfg.clip_eps),
+                              float(cfg.value_clip))
+      total = ppo.ppo_total_loss(losses, float(cfg.value_coef), float(cfg.entropy_coef))
+      extra, aux = None, {}
+      srl_loss = jnp.zeros(())
+      if use_srl:
+        encode = functools.partial(self.net.encode, self.encoder_key)
+        srl_loss, (extra, aux) = self.method.loss(
+            srl_params, learner.srl.extra, encode, params[self.encoder_key], srl_batch,
+            k_srl, mask)
+        total = total + float(self.config.srl.coef) * srl_loss
+      return total, (losses, srl_loss, extra, aux)
+
+    srl_params = learner.srl.params if use_srl else None
+    (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
+        loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
+    finite = jnp.isfinite(total) & _all_finite(grads) & _all_finite(srl_grads)
+
+    lr = learner.lr
+    if cfg.lr_schedule == "adaptive":
+      lr = ppo.adaptive_lr(lr, losses["kl"], float(cfg.desired_kl), float(cfg.lr_factor),
+                           float(cfg.lr_min), float(cfg.lr_max))
+    optimizer = ppo.make_optimizer(float(cfg.learning_rate), float(cfg.max_grad_norm))
+    updates, opt_state = optimizer.update(grads, ppo.with_lr(learner.opt_state, lr),
+                                          learner.params)
+    new = learner.replace(params=_apply(learner.params, updates), opt_state=opt_state, lr=lr)
+    if use_srl:
+      srl_optimizer = ppo.make_optimizer(float(cfg.learning_rate), None)
+      srl_updates, srl_opt_state = srl_optimizer.update(
+          srl_grads, ppo.with_lr(learner.srl_opt_state, lr), srl_params)
+      new_srl_params = _apply(srl_params, srl_updates)
+      new_extra = self.method.post_update(extra, new_srl_params, new.params[self.encoder_key])
+      new = new.replace(srl=SRLState(params=new_srl_params, extra=new_extra),
+                        srl_opt_state=srl_opt_state)
+    learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
+
+    stats = {f"ppo/{k}": v for k, v in losses.items()}
+    stats["ppo/grad_norm"] = _global_norm(grads)
+    stats["ppo/total_loss"] = total
+    stats["learner/nonfinite_skips"] = 1.0 - finite.astype(jnp.float32)
+    if use_srl:
+      stats["srl/loss"] = srl_loss
+      stats["srl/mask_fraction"] = mask.mean()
+      stats.update({f"srl/{k}": v for k, v in aux.items()})
+    return learner, stats
+
+  # ---- tsd phase 2, per seed
+  def _distill_update(self, learner: LearnerState, traj: dict):
+    nobs = self.normalize(learner.obs_norm, traj["obs"])  # statistics frozen in phase 2
+    num_steps, num_envs = traj["done"].shape
+    flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
+    proprio = flat(nobs["state"])
+    teacher_action = self.net.policy_mean(learner.params, flat(self.actor_input(nobs)))
+    optimizer = self._student_optimizer()
+
+    def minibatch(learner, idx, key):
+      del key
+      loss, grads = jax.value_and_grad(functools.partial(tsd.distill_loss, self.student_net))(
+          learner.student, proprio[idx], teacher_action[idx])
+      finite = jnp.isfinite(loss) & _all_finite(grads)
+      updates, opt_state = optimizer.update(grads, learner.student_opt_state, learner.student)
+      new = learner.replace(student=_apply(learner.student, updates), student_opt_state=opt_state)
+      learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
+      return learner, {"tsd/distill_loss": loss,
+                       "learner/nonfinite_skips": 1.0 - finite.astype(jnp.float32)}
+
+    learner, stats = _epochs(learner, minibatch, num_steps * num_envs,
+                             int(self.config.tsd.num_epochs), int(self.config.tsd.num_minibatches))
+    return learner, {**_reduce_stats(stats), "ppo/lr": learner.lr}
+
+  # ---- deployment
+  def deploy_params(self, state: TrainState, seed: int = 0) -> dict:
+    """What the deployed policy needs, for seed `seed`: actor params (+ proprio
+    normaliser mean/std when observation normalisation is on). A plain dict pytree."""
+    if not 0 <= seed < self.num_seeds:
+      raise ValueError(f"deploy_params: seed got {seed}; allowed: 0..{self.num_seeds - 1}")
+    learner = jax.tree.map(lambda x: x[seed], state.learner)
+    if self.is_tsd:
+      actor = learner.student
+    else:
+      actor = {"policy_encoder": learner.params["policy_encoder"],
+               "policy_head": learner.params["policy_head"]}
+    out = {"actor": actor}
+    if learner.obs_norm is not None:
+      out["obs_mean"] = learner.obs_norm.mean["state"]
+      out["obs_std"] = learner.obs_norm.std["state"]
+    return out
+
+  def policy_fn(self, params: dict) -> Callable[[jax.Array], jax.Array]:
+    """Deterministic policy: raw proprio obs [..., n] -> mean action [..., A]. With PvP
+    the privileged slot of the actor input is zero-filled, as in training rollouts."""
+    net = self.student_net if self.is_tsd else self.net
+    slot = len(self.pvp_indices) if self.pvp_policy_slot else 0
+
+    def act(proprio):
+      x = proprio
+      if "obs_mean" in params:
+        x = (x - params["obs_mean"]) / params["obs_std"]
+      if slot:
+        x = jnp.concatenate([x, jnp.zeros(x.shape[:-1] + (slot,), x.dtype)], axis=-1)
+      return tsd.student_mean(net, params["actor"], x)
+    return act
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _apply(params, updates):
+  return jax.tree.map(lambda p, u: p + u, params, updates)
+
+
+def _all_finite(tree) -> jax.Array:
+  leaves = jax.tree.leaves(tree)
+  if not leaves:
+    return jnp.asarray(True)
+  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+def _global_norm(tree) -> jax.Array:
+  return jnp.sqrt(sum(jnp.sum(x ** 2) for x in jax.tree.leaves(tree)))
+
+
+def _reduce_stats(stats: dict) -> dict:
+  """Minibatch stats [E, M] -> scalars: skips are summed; the rest averaged over the
+  minibatches whose update was applied (skipped ones are NaN-ed out)."""
+  skipped = stats["learner/nonfinite_skips"] > 0
+  out = {"learner/nonfinite_skips": stats["learner/nonfinite_skips"].sum()}
+  for key, value in stats.items():
+    if key != "learner/nonfinite_skips":
+      out[key] = jnp.nanmean(jnp.where(skipped, jnp.nan, value))
+  return out
+
+
+def _epochs(learner, minibatch_fn, batch_size: int, num_epochs: int, num_minibatches: int):
+  """lax.scan over epochs x minibatches of a fresh permutation per epoch.
+  minibatch_fn(learner, idx[B], key) -> (learner, stats); returns stats [E, M]."""
+  rng, key = jax.random.split(learner.rng)
+  learner = learner.replace(rng=rng)
+  size = batch_size // num_minibatches
+
+  def epoch(learner, key):
+    k_perm, k_mb = jax.random.split(key)
+    perm = jax.random.permutation(k_perm, batch_size)[:size * num_minibatches]
+    idx = perm.reshape(num_minibatches, size)
+    keys = jax.random.split(k_mb, num_minibatches)
+    return jax.lax.scan(lambda l, x: minibatch_fn(l, x[0], x[1]), learner, (idx, keys))
+
+  return jax.lax.scan(epoch, learner, jax.random.split(key, num_epochs))
+
+
+def _cond_with_metrics(pred, true_fn, false_fn, operand):
+  """lax.cond whose branches return (state, metrics) with different metric keys: a key
+  missing from one branch is filled with zeros there."""
+  shapes_t = jax.eval_shape(true_fn, operand)[1]
+  shapes_f = jax.eval_shape(false_fn, operand)[1]
+  keys = sorted(set(shapes_t) | set(shapes_f))
+  shapes = {**shapes_f, **shapes_t}
+
+  def complete(fn):
+    def wrapped(x):
+      state, metrics = fn(x)
+      return state, {k: metrics[k].astype(shapes[k].dtype) if k in metrics
+                     else jnp.zeros(shapes[k].shape, shapes[k].dtype) for k in keys}
+    return wrapped
+
+  return jax.lax.cond(pred, complete(true_fn), complete(false_fn), operand)
+
+
+# --------------------------------------------------------------------------- factory
+
+
+def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
+  """Validates `config`, builds the env (from config.env when `env` is None), the
+  networks, the SRL method and the device mesh."""
+  import envs as env_registry  # noqa: PLC0415 (keeps pvp_jax importable without envs)
+
+  validate(config)
+  if env is None:
+    overrides = config.env.overrides
+    overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)
+    env = env_registry.make(config.env.name, **overrides)
+  episode_length = int(config.env.episode_length)
+  if episode_length == -1:
+    episode_length = getattr(env, "episode_length", None)
+    if not isinstance(episode_length, int) or episode_length < 1:
+      raise ValueError("config key 'env.episode_length' is -1 but the env has no integer "
+                       "`episode_length` attribute; set env.episode_length >= 1")
+  sizes = env.observation_size
+  if not isinstance(sizes, dict) or set(sizes) < {"state", "privileged_state"}:
+    raise ValueError(f"env {config.env.name!r}: observation_size must be a dict with "
+                     f"'state' and 'privileged_state'; got {sizes!r}")
+  proprio_dim = int(np.prod(sizes["state"]))
+  privileged_dim = int(np.prod(sizes["privileged_state"]))
+
+  devices = jax.local_devices()
+  num_devices = len(devices) if config.num_devices == -1 else int(config.num_devices)
+  if num_devices > len(devices):
+    raise ValueError(f"config key 'num_devices' got {num_devices}; allowed: -1 or 1.."
+                     f"{len(devices)} (local devices)")
+  if config.num_envs % num_devices:
+    raise ValueError(f"config key 'num_envs' got {config.num_envs}; allowed: a multiple of "
+                     f"the number of devices ({num_devices})")
+  mesh = Mesh(np.array(devices[:num_devices]), ("data",))
+
+  method = make_method(config.srl) if config.algorithm == "ppo" else None
+  pvp_indices = None
+  if method is not None and method.name == "pvp":
+    pvp_indices = privileged_indices(env.obs_layout["privileged_state"],
+                                     tuple(config.srl.pvp.privileged_terms))
+  slot = len(pvp_indices) if (pvp_indices is not None
+                              and config.srl.target_encoder == "policy") else 0
+  if config.algorithm == "tsd":
+    actor_dim = privileged_dim
+  else:
+    actor_dim = proprio_dim + slot
+  critic_dim = proprio_dim if config.symmetric_critic else privileged_dim
+  net = make_actor_critic(config.network, actor_dim, critic_dim, int(env.action_size))
+  student_net = tsd.student_network(net, proprio_dim) if config.algorithm == "tsd" else None
+
+  trainer = Trainer(config=config, env=env,
+                    wrapped_env=wrap_env(env, episode_length,
+                                         int(config.num_seeds) * int(config.num_envs),
+                                         int(config.seed)),
+                    net=net, method=method, mesh=mesh, proprio_dim=proprio_dim,
+                    privileged_dim=privileged_dim, pvp_indices=pvp_indices,
+                    student_net=student_net)
+  return trainer

@@ -1,0 +1,285 @@
+"""SRL methods: stop-gradient, PvP's zero slot, the interval gate, the data-proportion
+mask, SPR windows, VAE's KL, augmentations."""
+
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from pvp_jax.config import tiny_config
+from pvp_jax.networks import MLP
+from pvp_jax.srl import SRLDims, make_method
+from pvp_jax.srl import augmentations as aug
+from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
+from pvp_jax.srl.spr import window_valid
+from pvp_jax.srl.vae import gaussian_kl_to_standard
+from pvp_jax.training import Trainer, make_trainer
+
+ENCODER = MLP((16, 8))
+
+
+def _encode(params, x):
+  return ENCODER.apply(params, x)
+
+
+@pytest.fixture(scope="module")
+def pvp_setup():
+  cfg = tiny_config("pvp")
+  cfg.srl.pvp.predictor_hidden = 16
+  method = make_method(cfg.srl)
+  k = jax.random.split(jax.random.PRNGKey(0), 5)
+  enc_params = ENCODER.init(k[0], jnp.zeros((1, 6)))
+  state = method.init(k[1], SRLDims(6, 8, 2), enc_params)
+  full = jax.random.normal(k[2], (64, 6))
+  batch = {"view_full": full, "view_masked": full.at[:, 4:].set(0.0)}
+  return method, enc_params, state, batch
+
+
+def test_negative_cosine_stops_gradient():
+  p, z = jnp.array([[1.0, 2.0]]), jnp.array([[0.5, -1.0]])
+  assert np.all(np.asarray(jax.grad(lambda z: negative_cosine(p, z).sum())(z)) == 0.0)
+  np.testing.assert_allclose(negative_cosine(p, 2 * p), -1.0, rtol=1e-6)
+
+
+def test_pvp_gradient_skips_the_target_branch(pvp_setup):
+  method, enc_params, state, batch = pvp_setup
+  mask = jnp.ones(64)
+  rng = jax.random.PRNGKey(1)
+  grad = jax.grad(lambda e: method.loss(state.params, state.extra, _encode, e, batch, rng,
+                                        mask)[0])(enc_params)
+  z_const = _encode(enc_params, batch["view_full"])
+  zm_const = _encode(enc_params, batch["view_masked"])
+  module = SiamesePredictor(16, 8)
+
+  def cosine(a, b):
+    a = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / jnp.linalg.norm(b, axis=-1, keepdims=True)
+    return jnp.sum(a * b, axis=-1)
+
+  def reference(e, detach):
+    z, zm = _encode(e, batch["view_full"]), _encode(e, batch["view_masked"])
+    (p, pm), _ = module.apply({"params": state.params, **state.extra}, z, zm, mask,
+                              mutable=["batch_stats"])
+    tz, tzm = (z_const, zm_const) if detach else (z, zm)
+    return 0.5 * jnp.mean(-cosine(p, tzm) - cosine(pm, tz))
+
+  expected = jax.grad(lambda e: reference(e, True))(enc_params)
+  through = jax.grad(lambda e: reference(e, False))(enc_params)
+  for g, e, t in zip(jax.tree.leaves(grad), jax.tree.leaves(expected), jax.tree.leaves(through)):
+    np.testing.assert_allclose(g, e, rtol=1e-4, atol=1e-6)
+  assert max(float(jnp.abs(g - t).max()) for g, t in zip(
+      jax.tree.leaves(grad), jax.tree.leaves(through))) > 1e-4
+
+
+def test_pvp_loss_ignores_masked_out_samples(pvp_setup):
+  method, enc_params, state, batch = pvp_setup
+  mask = (jnp.arange(64) % 2).astype(jnp.float32)
+  noisy = {k: jnp.where(mask[:, None] > 0, v, 100.0 + v) for k, v in batch.items()}
+  loss = lambda b: method.loss(state.params, state.extra, _encode, enc_params, b,  # noqa: E731
+                               jax.random.PRNGKey(0), mask)[0]
+  np.testing.assert_allclose(loss(batch), loss(noisy), rtol=1e-5)
+
+
+def test_pvp_loss_falls_when_trained_alone(pvp_setup):
+  method, enc_params, state, batch = pvp_setup
+  params = {"enc": enc_params, "srl": state.params}
+  opt = optax.adam(3e-3)
+
+  def loss_fn(p, extra):
+    loss, (extra, _) = method.loss(p["srl"], extra, _encode, p["enc"], batch,
+                                   jax.random.PRNGKey(0), jnp.ones(64))
+    return loss, extra
+
+  @jax.jit
+  def step(p, o, extra):
+    (loss, extra), g = jax.value_and_grad(loss_fn, has_aux=True)(p, extra)
+    u, o = opt.update(g, o, p)
+    return optax.apply_updates(p, u), o, extra, loss
+
+  opt_state, extra = opt.init(params), state.extra
+  losses = []
+  for _ in range(150):
+    params, opt_state, extra, loss = step(params, opt_state, extra)
+    losses.append(float(loss))
+  assert losses[-1] < losses[0] - 0.3, (losses[0], losses[-1])
+  assert losses[-1] >= -1.0 - 1e-4  # 0.5 * (2 negative cosines) is bounded by -1
+
+
+# --- the interval gate, the data-proportion mask and PvP's slot, in the trainer ------
+
+@pytest.fixture(scope="module")
+def gated():
+  cfg = tiny_config("pvp", num_envs=16, num_steps=8)
+  cfg.srl.interval = 2
+  cfg.srl.data_proportion = 0.5
+  cfg.normalize_observations = True
+  trainer = make_trainer(cfg)
+  s0 = trainer.init()
+  s1, m1 = trainer.run(s0, 1)   # iteration 0: on
+  s2, m2 = trainer.run(s1, 1)   # iteration 1: off
+  s3, m3 = trainer.run(s2, 1)   # iteration 2: on
+  return trainer, (s0, s1, s2, s3), (m1, m2, m3)
+
+
+def _same(a, b):
+  return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def test_interval_gate_freezes_srl_state_when_off(gated):
+  _, (s0, s1, s2, s3), (m1, m2, m3) = gated
+  assert [float(m["srl/active"][0, 0]) for m in (m1, m2, m3)] == [1.0, 0.0, 1.0]
+  assert not _same(s0.learner.srl.params, s1.learner.srl.params)
+  assert _same(s1.learner.srl, s2.learner.srl)                    # params + BN stats
+  assert _same(s1.learner.srl_opt_state, s2.learner.srl_opt_state)  # Adam moments + count
+  assert not _same(s1.learner.params, s2.learner.params)          # PPO still learns
+  assert not _same(s2.learner.srl.params, s3.learner.srl.params)
+  assert float(m2["srl/loss"][0, 0]) == 0.0
+
+
+def test_data_proportion_mask_keeps_about_p(gated):
+  _, _, (m1, _, m3) = gated
+  # 5 epochs x 4 minibatches x 32 samples per on-iteration
+  kept = (float(m1["srl/mask_fraction"][0, 0]) + float(m3["srl/mask_fraction"][0, 0])) / 2
+  assert abs(kept - 0.5) < 0.08, kept
+
+
+def test_pvp_deployed_input_has_a_zero_slot(gated):
+  trainer, (_, _, s2, _), _ = gated
+  slot = len(trainer.pvp_indices)
+  assert trainer.net.actor_dim == trainer.proprio_dim + slot
+  obs = jax.tree.map(lambda x: x[:4], trainer._seed_view(s2.env_state.obs))
+  learner = jax.tree.map(lambda x: x[0], s2.learner)
+  nobs = trainer.normalize(learner.obs_norm, jax.tree.map(lambda x: x[0], obs))
+  actor_in = trainer.actor_input(nobs)
+  assert np.all(np.asarray(actor_in[:, -slot:]) == 0.0)
+  params = trainer.deploy_params(s2)
+  act = trainer.policy_fn(params)
+  expected = trainer.net.policy_mean(learner.params, actor_in)
+  np.testing.assert_allclose(act(obs["state"][0]), expected, rtol=1e-5, atol=1e-6)
+  # The slot's input weights do not matter at deployment: the slot is zero.
+  kernel = params["actor"]["policy_encoder"]["params"]["dense_0"]["kernel"]
+  perturbed = jax.tree.map(lambda x: x, params)
+  perturbed["actor"]["policy_encoder"]["params"]["dense_0"]["kernel"] = kernel.at[-slot:].add(5.0)
+  np.testing.assert_allclose(trainer.policy_fn(perturbed)(obs["state"][0]), expected,
+                             rtol=1e-5, atol=1e-6)
+
+
+def test_pvp_privileged_terms_are_checked():
+  cfg = tiny_config("pvp")
+  cfg.srl.pvp.privileged_terms = ("no_such_term",)
+  with pytest.raises(ValueError, match="srl.pvp.privileged_terms.*available terms"):
+    make_trainer(cfg)
+
+
+# --- SPR ---------------------------------------------------------------------------
+
+def test_spr_windows_never_cross_dones():
+  dones = jnp.array([0, 0, 1, 0, 0, 0], jnp.float32)[:, None]
+  valid = window_valid(dones, horizon=2)
+  np.testing.assert_array_equal(np.asarray(valid[:, 0]), [1, 0, 0, 1, 0, 0])
+
+
+def test_spr_window_gather_follows_time_within_one_env():
+  cfg = tiny_config("spr")
+  method = make_method(cfg.srl)  # horizon 3
+  num_steps, num_envs = 6, 2
+  x = jnp.arange(num_steps * num_envs, dtype=jnp.float32).reshape(num_steps, num_envs, 1)
+  dones = jnp.zeros((num_steps, num_envs)).at[3, 1].set(1.0)
+  data = {"x": x, "action": x * 10, "done": dones, "valid": window_valid(dones, 3)}
+  idx = jnp.array([0 * num_envs + 0, 1 * num_envs + 1, 2 * num_envs + 0])
+  batch = Trainer._srl_batch(types.SimpleNamespace(method=method), data, idx, num_envs)
+  np.testing.assert_array_equal(batch["seq_x"][0, :, 0], x[0:4, 0, 0])
+  np.testing.assert_array_equal(batch["seq_x"][1, :, 0], x[1:5, 1, 0])
+  np.testing.assert_array_equal(batch["seq_action"][2, :, 0], x[2:5, 0, 0] * 10)
+  np.testing.assert_array_equal(batch["seq_valid"], [True, False, True])
+
+
+def test_spr_loss_uses_valid_windows_and_ema_target():
+  cfg = tiny_config("spr")
+  cfg.srl.spr.tau = 0.9
+  method = make_method(cfg.srl)
+  enc = ENCODER.init(jax.random.PRNGKey(0), jnp.zeros((1, 6)))
+  state = method.init(jax.random.PRNGKey(1), SRLDims(6, 8, 2), enc)
+  seq = jax.random.normal(jax.random.PRNGKey(2), (4, 4, 6))
+  batch = {"seq_x": seq, "seq_action": jnp.ones((4, 3, 2)),
+           "seq_valid": jnp.array([True, True, False, False])}
+  loss = lambda b: method.loss(state.params, state.extra, _encode, enc, b,  # noqa: E731
+                               jax.random.PRNGKey(3), jnp.ones(4))[0]
+  changed = dict(batch, seq_x=batch["seq_x"].at[2:].add(50.0))
+  np.testing.assert_allclose(loss(batch), loss(changed), rtol=1e-5)
+  assert float(loss(batch)) > 0.0
+  none_valid = dict(batch, seq_valid=jnp.zeros(4, bool))
+  assert float(loss(none_valid)) == 0.0
+  moved = jax.tree.map(lambda p: p + 1.0, enc)
+  extra = method.post_update(state.extra, state.params, moved)
+  for t, o, n in zip(jax.tree.leaves(state.extra["target_encoder"]), jax.tree.leaves(moved),
+                     jax.tree.leaves(extra["target_encoder"])):
+    np.testing.assert_allclose(n, 0.9 * t + 0.1 * o, rtol=1e-6)
+
+
+# --- VAE and augmentations ---------------------------------------------------------
+
+def test_vae_kl_matches_closed_form():
+  mu = jnp.array([[0.5, -1.0]])
+  logvar = jnp.array([[0.2, -0.7]])
+  kl = gaussian_kl_to_standard(mu, logvar)
+  var = np.exp(np.asarray(logvar))
+  closed = 0.5 * np.sum(np.asarray(mu) ** 2 + var - 1 - np.asarray(logvar))
+  np.testing.assert_allclose(kl, [closed], rtol=1e-6)
+  # Monte Carlo E_q[log q - log p]
+  eps = jax.random.normal(jax.random.PRNGKey(0), (200000, 2))
+  z = mu + jnp.exp(0.5 * logvar) * eps
+  log_q = jnp.sum(-0.5 * eps ** 2 - 0.5 * logvar, axis=-1)
+  log_p = jnp.sum(-0.5 * z ** 2, axis=-1)
+  np.testing.assert_allclose(jnp.mean(log_q - log_p), closed, rtol=2e-2)
+
+
+def test_vae_reconstructs_the_observation():
+  cfg = tiny_config("vae")
+  method = make_method(cfg.srl)
+  enc = ENCODER.init(jax.random.PRNGKey(0), jnp.zeros((1, 6)))
+  state = method.init(jax.random.PRNGKey(1), SRLDims(6, 8, 2), enc)
+  x = jax.random.normal(jax.random.PRNGKey(2), (16, 6))
+  loss, (_, aux) = method.loss(state.params, state.extra, _encode, enc, {"x": x},
+                               jax.random.PRNGKey(3), jnp.ones(16))
+  np.testing.assert_allclose(loss, aux["recon"] + cfg.srl.vae.beta * aux["kl"], rtol=1e-5)
+  loss2, _ = method.loss(state.params, state.extra, _encode, enc, {"x": x + 3.0},
+                         jax.random.PRNGKey(3), jnp.ones(16))
+  assert float(loss2) > float(loss)
+
+
+def test_augmentations():
+  x = jnp.ones((2000, 10))
+  masked = aug.random_masking(0.1)(jax.random.PRNGKey(0), x)
+  assert abs(float(jnp.mean(masked == 0)) - 0.1) < 0.01
+  scaled = aug.random_amplitude_scaling(0.6, 1.2)(jax.random.PRNGKey(1), x)
+  np.testing.assert_allclose(scaled.std(axis=1), 0.0, atol=1e-6)  # one factor per sample
+  assert 0.6 <= float(scaled.min()) and float(scaled.max()) <= 1.2
+  noisy = aug.gaussian_noise(1.0)(jax.random.PRNGKey(2), x)
+  assert abs(float((noisy - x).std()) - 1.0) < 0.02
+  assert aug.identity()(None, x) is x
+
+
+@pytest.mark.parametrize("next_step", [False, True])
+def test_pvp_views_pair_the_privileged_part_by_term_name(next_step):
+  cfg = tiny_config("pvp")
+  cfg.srl.pvp.next_step_privileged = next_step
+  trainer = make_trainer(cfg)
+  layout = trainer.env.obs_layout["privileged_state"]
+  k1, k2, k3 = jax.random.split(jax.random.PRNGKey(0), 3)
+  nobs = {"state": jax.random.normal(k1, (3, 2, trainer.proprio_dim)),
+          "privileged_state": jax.random.normal(k2, (3, 2, trainer.privileged_dim))}
+  next_nobs = {"state": nobs["state"],
+               "privileged_state": jax.random.normal(k3, (3, 2, trainer.privileged_dim))}
+  traj = {"action": jnp.zeros((3, 2, 2)), "done": jnp.zeros((3, 2))}
+  data = trainer._srl_data(nobs, traj, next_nobs if next_step else None)
+  source = (next_nobs if next_step else nobs)["privileged_state"]
+  lin_vel = source[..., layout.slice("base_lin_vel")]
+  slot = lin_vel.shape[-1]
+  np.testing.assert_array_equal(data["view_full"][..., :-slot], nobs["state"])
+  np.testing.assert_array_equal(data["view_full"][..., -slot:], lin_vel)
+  np.testing.assert_array_equal(data["view_masked"][..., -slot:], 0.0)
+  np.testing.assert_array_equal(data["view_masked"][..., :-slot], nobs["state"])

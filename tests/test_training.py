@@ -1,0 +1,228 @@
+"""The jitted training loop: every method runs, PPO and PPO+PvP learn the pointmass
+task, seeds are independent, resume is exact, NaN updates are skipped, time-outs keep
+their final observation, 2 devices == 1 device, and config errors name the key."""
+
+import os
+import pathlib
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from pvp_jax.config import ConfigError, default_config, tiny_config, validate
+from pvp_jax.training import make_trainer, wrap_env
+
+METHODS = ("none", "pvp", "simsiam", "spr", "vae", "tsd", "symmetric")
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _leaves_equal(a, b):
+  return all(np.array_equal(x, y, equal_nan=True)
+             for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+@pytest.fixture(scope="module")
+def two_iterations():
+  """Each method: (trainer, initial state, state after 2 iterations, metrics)."""
+  out = {}
+  for method in METHODS:
+    cfg = tiny_config(method, num_envs=4, num_steps=4)
+    cfg.normalize_observations = method in ("pvp", "tsd")
+    trainer = make_trainer(cfg)
+    s0 = trainer.init()
+    s2, metrics = trainer.run(s0, 2)
+    out[method] = (trainer, s0, s2, jax.device_get(metrics))
+  return out
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_runs_two_iterations(two_iterations, method):
+  trainer, s0, s2, metrics = two_iterations[method]
+  for key in ("episode/return", "ppo/lr", "learner/nonfinite_skips", "env/reward/tracking",
+              "env/kpi/vel_error", "srl/active", "iteration"):
+    assert metrics[key].shape == (1, 2), key
+  np.testing.assert_array_equal(metrics["iteration"][0], [0, 1])
+  assert int(s2.iteration) == 2
+  assert np.all(metrics["learner/nonfinite_skips"] == 0)
+  for key, value in metrics.items():
+    if not key.startswith("episode/"):
+      assert np.all(np.isfinite(value)), key
+  if method == "tsd":
+    np.testing.assert_array_equal(metrics["tsd/phase"][0], [0, 1])
+    assert metrics["tsd/distill_loss"][0, 1] > 0
+    assert not _leaves_equal(s0.learner.student, s2.learner.student)
+  else:
+    assert not _leaves_equal(s0.learner.params, s2.learner.params)
+  if method in ("pvp", "simsiam", "spr", "vae"):
+    np.testing.assert_array_equal(metrics["srl/active"][0], [1, 1])
+    assert np.all(metrics["srl/loss"][0] != 0)
+    assert not _leaves_equal(s0.learner.srl.params, s2.learner.srl.params)
+  if method == "symmetric":
+    assert trainer.net.critic_dim == trainer.proprio_dim
+  action = trainer.policy_fn(trainer.deploy_params(s2))(jnp.zeros(trainer.proprio_dim))
+  assert action.shape == (trainer.env.action_size,)
+
+
+def test_resume_is_exact(two_iterations):
+  trainer, s0, s2, metrics = two_iterations["none"]
+  s1, m1 = trainer.run(s0, 1)
+  s2b, m2 = trainer.run(s1, 1)
+  assert _leaves_equal(s2.learner, s2b.learner)
+  assert _leaves_equal(s2.env_state, s2b.env_state)
+  np.testing.assert_array_equal(metrics["ppo/policy_loss"][0], [m1["ppo/policy_loss"][0, 0],
+                                                                m2["ppo/policy_loss"][0, 0]])
+
+
+def test_nonfinite_update_is_skipped_and_counted(two_iterations):
+  trainer, s0, _, _ = two_iterations["none"]
+  head = s0.learner.params["policy_head"]["params"]["dense_1"]
+  bad_params = jax.tree.map(lambda x: x, s0.learner.params)
+  bad_params["policy_head"]["params"]["dense_1"] = dict(head, bias=head["bias"] * jnp.nan)
+  bad = s0.replace(learner=s0.learner.replace(params=bad_params))
+  s1, m = trainer.run(bad, 1)
+  cfg = trainer.config.ppo
+  assert float(m["learner/nonfinite_skips"][0, 0]) == cfg.num_epochs * cfg.num_minibatches
+  assert _leaves_equal(s1.learner.params, bad_params)
+  assert _leaves_equal(s1.learner.opt_state, s0.learner.opt_state)
+  np.testing.assert_array_equal(s1.learner.lr, s0.learner.lr)
+  assert np.all(np.isfinite(jax.tree.leaves(s1.env_state.obs)[0]))  # env guards actions
+
+
+def test_timeout_keeps_the_final_observation():
+  env = envs.make("PointMass-Velocity")
+  wrapped = wrap_env(env, episode_length=3, num_envs_total=2)
+  keys = jax.random.split(jax.random.PRNGKey(0), 2)
+  state = wrapped.reset(keys)
+  raw = env.reset(keys[0])
+  step = jax.jit(wrapped.step)
+  for _ in range(3):
+    state = step(state, jnp.full((2, 2), 0.3))
+    raw = env.step(raw, jnp.full((2,), 0.3))
+  np.testing.assert_array_equal(state.done, [1.0, 1.0])
+  np.testing.assert_array_equal(state.info["truncation"], [1.0, 1.0])
+  np.testing.assert_allclose(state.info["final_obs"]["state"][0], raw.obs["state"], rtol=1e-6)
+  first = wrapped.reset(keys)
+  np.testing.assert_allclose(state.obs["state"], first.obs["state"])  # auto-reset obs
+
+
+def test_ppo_and_pvp_learn_pointmass_with_two_seeds():
+  """Random policy: return ~32 of ~100 per episode; both methods pass 55 in 60 iterations,
+  and the two vmapped seeds follow different curves."""
+  for method in ("none", "pvp"):
+    cfg = tiny_config(method, num_envs=64, num_steps=32, num_seeds=2)
+    cfg.network.policy_encoder = cfg.network.value_encoder = (64, 64, 32)
+    cfg.network.policy_head = cfg.network.value_head = (32,)
+    cfg.srl.pvp.predictor_hidden = 64
+    trainer = make_trainer(cfg)
+    state = trainer.init()
+    state, metrics = trainer.run(state, 60)
+    returns = np.asarray(metrics["episode/return"])
+    assert returns.shape == (2, 60)
+    final = np.nanmean(returns[:, -10:], axis=1)
+    start = np.nanmean(returns[:, :8], axis=1)  # first episodes end in iteration 3
+    assert np.all(final > 55.0), (method, final)
+    assert np.all(final > start + 15.0), (method, start, final)
+    assert not np.allclose(returns[0], returns[1], equal_nan=True)
+
+
+DATA_PARALLEL_SCRIPT = textwrap.dedent("""
+    import os
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    import jax, numpy as np
+    from pvp_jax.config import tiny_config
+    from pvp_jax.training import make_trainer
+    assert len(jax.devices()) == 2, jax.devices()
+    results = []
+    for num_devices in (1, 2):
+      cfg = tiny_config("pvp", num_envs=8, num_steps=8, num_seeds=2)
+      cfg.normalize_observations = True
+      cfg.ppo.lr_schedule = "fixed"  # the adaptive rule's thresholds could amplify ulps
+      cfg.num_devices = num_devices
+      trainer = make_trainer(cfg)
+      state, metrics = trainer.run(trainer.init(), 2)
+      devices = state.env_state.obs["state"].sharding.device_set
+      assert len(devices) == num_devices, (num_devices, devices)
+      results.append(jax.device_get((state.learner, metrics)))
+    (l1, m1), (l2, m2) = results
+    for a, b in zip(jax.tree.leaves(l1), jax.tree.leaves(l2)):
+      np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-5)
+    for key in m1:
+      np.testing.assert_allclose(m1[key], m2[key], rtol=2e-3, atol=2e-5, err_msg=key)
+    print("DATA_PARALLEL_OK")
+""")
+
+
+def test_two_devices_match_one_device():
+  env = dict(os.environ)
+  env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+  result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT], cwd=REPO_ROOT,
+                          env=env, capture_output=True, text=True, timeout=900)
+  assert "DATA_PARALLEL_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
+
+
+@pytest.mark.parametrize("key,value,pattern", [
+    ("srl.method", "byol", r"'srl.method' got 'byol'.*'pvp'"),
+    ("srl.data_proportion", 0.0, r"'srl.data_proportion' got 0.0.*\(0.0, 1.0\]"),
+    ("srl.data_proportion", 1.5, r"'srl.data_proportion' got 1.5"),
+    ("srl.interval", 0, r"'srl.interval' got 0.*>= 1"),
+    ("srl.target_encoder", "critic", r"'srl.target_encoder' got 'critic'"),
+    ("ppo.num_minibatches", 3, r"'ppo.num_minibatches' got 3.*divisor"),
+    ("network.policy_encoder", (), r"'network.policy_encoder'"),
+    ("algorithm", "sac", r"'algorithm' got 'sac'"),
+    ("srl.simsiam.augmentations", ("random_masking", "blur"), r"augmentations"),
+])
+def test_validate_names_key_value_and_allowed(key, value, pattern):
+  cfg = default_config()
+  node = cfg
+  *parents, leaf = key.split(".")
+  for part in parents:
+    node = node[part]
+  node[leaf] = value
+  with pytest.raises(ConfigError, match=pattern):
+    validate(cfg)
+
+
+def test_default_config_is_valid_and_has_paper_values():
+  cfg = validate(default_config())
+  assert (cfg.num_envs, cfg.num_steps, cfg.ppo.num_epochs, cfg.ppo.num_minibatches) == (
+      4096, 32, 5, 4)
+  assert (cfg.ppo.learning_rate, cfg.ppo.desired_kl, cfg.ppo.max_grad_norm) == (1e-3, 0.01, 0.5)
+  with pytest.raises(ConfigError, match="'srl.target_encoder'"):
+    bad = default_config()
+    bad.srl.method, bad.srl.target_encoder, bad.symmetric_critic = "pvp", "value", True
+    validate(bad)
+
+
+OLI = "LimX-Oli-31dof-Velocity"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_runs_on_the_oli_velocity_env(method):
+  """2 iterations of 2 envs x 4 steps on the MJX humanoid (about a minute each on CPU,
+  mostly the MJX compile): observation layouts, domain randomisation and PvP's
+  'base_lin_vel' term by name all reach the learner."""
+  if OLI not in envs.registered():
+    pytest.skip(f"{OLI} is not registered")
+  cfg = tiny_config(method, num_envs=2, num_steps=4)
+  cfg.env.name = OLI
+  cfg.env.episode_length = 1000
+  cfg.ppo.num_minibatches = cfg.tsd.num_minibatches = 2
+  trainer = make_trainer(cfg)
+  state, metrics = trainer.run(trainer.init(), 2)
+  metrics = jax.device_get(metrics)
+  assert int(state.iteration) == 2
+  assert np.all(metrics["learner/nonfinite_skips"] == 0)
+  for key in ("ppo/lr", "env/kpi/lin_vel_error", "reward/raw_mean"):
+    assert np.all(np.isfinite(metrics[key])), key
+  if method == "pvp":
+    assert trainer.net.actor_dim == trainer.proprio_dim + 3
+    assert np.all(np.isfinite(metrics["srl/loss"])) and np.all(metrics["srl/loss"] != 0)
+  action = trainer.policy_fn(trainer.deploy_params(state))(jnp.zeros(trainer.proprio_dim))
+  assert action.shape == (31,)
