@@ -69,6 +69,11 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
       robot=robot,
       ctrl_dt=ctrl_dt,
       sim_dt=0.002,
+      # MuJoCo solver settings applied to the robot model (the speed levers of
+      # docs/benchmarks.md); None keeps the robot file's value.
+      physics=dict(iterations=ml_collections.config_dict.placeholder(int),
+                   ls_iterations=ml_collections.config_dict.placeholder(int),
+                   cone="pyramidal", jacobian="auto", impl="jax"),
       action_clip=100.0,          # deploy clips actions and observations to +-100
       obs_clip=100.0,
       history_length=5,           # proprio frames, newest first
@@ -109,9 +114,27 @@ def oli_rough_config() -> ml_collections.ConfigDict:
 
 def g1_flat_config() -> ml_collections.ConfigDict:
   from robots.g1 import constants
-  # robots.g1 publishes no joint velocity limits (constants.VELOCITY_LIMIT); until it
-  # does, one conservative 20 rad/s for every joint (soft limit 18 rad/s).
-  return base_config("g1", 0.02, float(constants.STAND_BASE_HEIGHT), 20.0)
+  return base_config("g1", 0.02, float(constants.STAND_BASE_HEIGHT), 0.0)
+
+
+PHYSICS_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+                 "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+PHYSICS_JACOBIANS = {"auto": mujoco.mjtJacobian.mjJAC_AUTO,
+                     "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+                     "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
+
+
+def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDict) -> None:
+  """Timestep and solver settings of the task config, on the MuJoCo model (so the MJX
+  model and a MuJoCo C reference built from it agree)."""
+  ph = cfg.physics
+  mj_model.opt.timestep = cfg.sim_dt
+  if ph.iterations is not None:
+    mj_model.opt.iterations = ph.iterations
+  if ph.ls_iterations is not None:
+    mj_model.opt.ls_iterations = ph.ls_iterations
+  mj_model.opt.cone = PHYSICS_CONES[ph.cone]
+  mj_model.opt.jacobian = PHYSICS_JACOBIANS[ph.jacobian]
 
 
 # --------------------------------------------------------------------- validation
@@ -142,6 +165,14 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   ratio = cfg.ctrl_dt / cfg.sim_dt if cfg.sim_dt > 0 else 0
   _check(cfg.ctrl_dt >= cfg.sim_dt and abs(ratio - round(ratio)) < 1e-6, "ctrl_dt",
          cfg.ctrl_dt, f"a positive integer multiple of sim_dt={cfg.sim_dt}")
+  ph = cfg.physics
+  for k in ("iterations", "ls_iterations"):
+    _check(ph[k] is None or (isinstance(ph[k], int) and ph[k] >= 1), f"physics.{k}", ph[k],
+           "None (the robot file's) or an integer >= 1")
+  _check(ph.cone in PHYSICS_CONES, "physics.cone", ph.cone, f"one of {list(PHYSICS_CONES)}")
+  _check(ph.jacobian in PHYSICS_JACOBIANS, "physics.jacobian", ph.jacobian,
+         f"one of {list(PHYSICS_JACOBIANS)}")
+  _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
   _check(cfg.action_clip > 0, "action_clip", cfg.action_clip, "> 0")
   _check(cfg.obs_clip > 0, "obs_clip", cfg.obs_clip, "> 0")
   _check(isinstance(cfg.history_length, int) and cfg.history_length >= 1,
@@ -262,9 +293,9 @@ class VelocityEnv(brax_base.Env):
       mj_model = robot.load_model()
     else:
       mj_model = terrain.rough_scene(spec.xml_path, self._terrain)
-    mj_model.opt.timestep = cfg.sim_dt
+    apply_physics_options(mj_model, cfg)
     self._mj_model = mj_model
-    self.sys = mjx.put_model(mj_model, impl="jax")
+    self.sys = mjx.put_model(mj_model, impl=cfg.physics.impl)
     self._setup_indices(mj_model, spec, vel_limits)
     self._layouts = self._make_layouts()
     self._template = self._make_template(mj_model)
