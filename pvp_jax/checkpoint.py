@@ -52,6 +52,13 @@ def _manifest_mismatch(saved: list, expected: list) -> str | None:
   return "; ".join(problems[:5]) + more
 
 
+def _payload(tree: Any) -> dict[str, Any]:
+  """Non-empty leaves by position (orbax refuses zero-size arrays, e.g. MJX's `act` of
+  a model without actuator state); empty ones are rebuilt from the template."""
+  return {f"{i:05d}": leaf for i, leaf in enumerate(jax.tree_util.tree_leaves(tree))
+          if np.size(leaf) > 0}
+
+
 class Checkpointer:
   """Keeps the last `max_to_keep` checkpoints of a run under `workdir/checkpoints`."""
 
@@ -69,9 +76,8 @@ class Checkpointer:
 
   def save(self, step: int, state: Any, metadata: dict[str, Any] | None = None) -> None:
     meta = {"manifest": leaf_manifest(state), **(metadata or {})}
-    self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
-                                                     meta=ocp.args.JsonSave(meta)),
-                       force=True)
+    self._manager.save(step, args=ocp.args.Composite(
+        state=ocp.args.StandardSave(_payload(state)), meta=ocp.args.JsonSave(meta)), force=True)
     self._manager.wait_until_finished()
 
   def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
@@ -92,14 +98,16 @@ class Checkpointer:
     if mismatch:
       raise CheckpointError(f"checkpoint {self.directory / str(step)} does not fit the "
                             f"current configuration: {mismatch}")
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _payload(like))
     try:
-      restored = self._manager.restore(step, args=ocp.args.Composite(
+      payload = self._manager.restore(step, args=ocp.args.Composite(
           state=ocp.args.StandardRestore(abstract)))["state"]
     except Exception as e:  # noqa: BLE001
       raise CheckpointError(f"checkpoint {self.directory / str(step)} is unreadable "
                             f"(truncated or corrupted): {type(e).__name__}: {e}") from e
-    return restored, meta
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    leaves = [payload.get(f"{i:05d}", leaf) for i, leaf in enumerate(leaves)]
+    return jax.tree_util.tree_unflatten(treedef, leaves), meta
 
   def close(self) -> None:
     self._manager.close()

@@ -6,11 +6,23 @@ what is allowed, so a wrong sweep entry fails before anything compiles.
 
 from __future__ import annotations
 
+import copy
+import json
 from typing import Any, Iterable
 
 import ml_collections
+from ml_collections import config_dict
 
 SRL_METHODS = ("none", "pvp", "simsiam", "spr", "vae")
+# srl.method on the command line also takes 'tsd' (teacher-student distillation), which
+# `resolve` turns into algorithm='tsd' with no SRL term.
+CLI_METHODS = SRL_METHODS + ("tsd",)
+# The paper's per-method lambda (appendix: PvP, SimSiam, SPR 0.5; VAE 0.1), used when
+# srl.coef is left unset.
+DEFAULT_SRL_COEF = {"none": 0.0, "pvp": 0.5, "simsiam": 0.5, "spr": 0.5, "vae": 0.1}
+WANDB_MODES = ("online", "offline", "disabled")
+CPU_FALLBACK_NUM_ENVS = 64
+CPU_FALLBACK_NUM_ITERATIONS = 50
 ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
 AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
@@ -67,7 +79,7 @@ def default_config() -> ml_collections.ConfigDict:
 
   c.srl = ml_collections.ConfigDict()
   c.srl.method = "none"
-  c.srl.coef = 0.5              # lambda
+  c.srl.coef = config_dict.placeholder(float)  # lambda; unset: the method's paper value
   c.srl.interval = 1            # T: SRL on in iterations where iteration % T == 0
   c.srl.data_proportion = 1.0   # p: per-sample Bernoulli keep probability
   c.srl.target_encoder = "policy"
@@ -103,6 +115,19 @@ def default_config() -> ml_collections.ConfigDict:
   c.tsd.num_epochs = 5
   c.tsd.num_minibatches = 4
   c.tsd.max_grad_norm = 1.0
+
+  # Run settings read by the CLI (pvp_jax.train).
+  c.log = ml_collections.ConfigDict()
+  c.log.every = 10              # iterations per jitted host call (and per log write)
+  c.log.tensorboard = True
+  c.log.wandb = False
+  c.log.wandb_project = "pvp_jax"
+  c.log.wandb_mode = "offline"  # offline works without network; `wandb sync` later
+  c.checkpoint = ml_collections.ConfigDict()
+  c.checkpoint.every = 100      # iterations; a multiple of log.every
+  c.checkpoint.keep = 3
+  c.smoke = False               # shrink to a seconds-long CPU run (tests, CI, notebooks)
+  c.cpu_fallback = True         # without a GPU, reduce envs/iterations (with a notice)
   return c
 
 
@@ -210,6 +235,8 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
   s = "srl."
   _choice(c, s + "method", SRL_METHODS)
+  if c.srl.coef is None:
+    _fail("srl.coef", None, "a number >= 0 (lambda); `resolve` fills in the method's default")
   _float(c, s + "coef", low=0.0, what="a number >= 0 (lambda)")
   _int(c, s + "interval", low=1, what="an integer >= 1 (PPO iterations)")
   _float(c, s + "data_proportion", low=0.0, high=1.0, low_open=True)
@@ -266,7 +293,84 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     if batch % c.tsd.num_minibatches:
       _fail("tsd.num_minibatches", c.tsd.num_minibatches,
             f"a divisor of num_envs * num_steps = {batch}")
+
+  if "log" in c:
+    _int(c, "log.every", low=1, what="an integer >= 1 (iterations per host call)")
+    _bool(c, "log.tensorboard")
+    _bool(c, "log.wandb")
+    _choice(c, "log.wandb_mode", WANDB_MODES)
+    _int(c, "checkpoint.every", low=1)
+    if c.checkpoint.every % c.log.every:
+      _fail("checkpoint.every", c.checkpoint.every,
+            f"a multiple of log.every ({c.log.every}): checkpoints are written between "
+            "host calls")
+    _int(c, "checkpoint.keep", low=1)
+    _bool(c, "smoke")
+    _bool(c, "cpu_fallback")
   return config
+
+
+def with_method_defaults(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+  """A copy with the choices that depend on srl.method filled in: srl.method='tsd' ->
+  algorithm 'tsd' without SRL; an unset srl.coef -> the method's paper lambda."""
+  c = copy.deepcopy(config)
+  if c.srl.method == "tsd":
+    c.algorithm, c.srl.method = "tsd", "none"
+  if c.srl.method not in SRL_METHODS:
+    _fail("srl.method", c.srl.method, f"one of {list(CLI_METHODS)}")
+  if c.srl.coef is None:
+    c.srl.coef = DEFAULT_SRL_COEF[c.srl.method]
+  return c
+
+
+def shrink_to_smoke(c: ml_collections.ConfigDict) -> None:
+  """Seconds-long CPU run of any experiment: few envs, steps and iterations, tiny
+  networks; every code path (rollout, GAE, update, SRL, logging, checkpoints) still runs."""
+  c.num_envs, c.num_steps, c.num_iterations = 4, 8, 2
+  c.network.policy_encoder = c.network.value_encoder = (32, 16)
+  c.network.policy_head = c.network.value_head = (16,)
+  c.srl.pvp.predictor_hidden = c.srl.simsiam.predictor_hidden = 32
+  c.srl.spr.transition_hidden, c.srl.spr.projector_dim, c.srl.spr.horizon = 32, 16, 3
+  c.srl.vae.latent_dim, c.srl.vae.decoder_hidden = 8, (16,)
+  c.ppo.num_minibatches = 2
+  c.tsd.teacher_iterations = 1
+  if "log" in c:
+    c.log.every = c.checkpoint.every = 1
+
+
+def resolve(config: ml_collections.ConfigDict, backend: str | None = None
+            ) -> ml_collections.ConfigDict:
+  """What a run actually uses: method defaults, `smoke` shrinking and, on a machine
+  without a GPU, the reduced default run (with a one-line notice); validated."""
+  c = validate(with_method_defaults(config))  # the user's values, before any shrinking
+  if c.smoke:
+    shrink_to_smoke(c)
+  elif c.cpu_fallback:
+    if backend is None:
+      import jax  # noqa: PLC0415
+      backend = jax.default_backend()
+    if backend == "cpu" and (c.num_envs > CPU_FALLBACK_NUM_ENVS
+                             or c.num_iterations > CPU_FALLBACK_NUM_ITERATIONS):
+      c.num_envs = min(c.num_envs, CPU_FALLBACK_NUM_ENVS)
+      c.num_iterations = min(c.num_iterations, CPU_FALLBACK_NUM_ITERATIONS)
+      if c.checkpoint.every > c.num_iterations:  # still one checkpoint at the end
+        c.checkpoint.every = max(c.log.every, c.num_iterations - c.num_iterations % c.log.every)
+      print(f"[pvp_jax] no GPU: reduced run ({c.num_envs} envs, {c.num_iterations} "
+            "iterations); set --config.cpu_fallback=False to run the full config on CPU")
+  return validate(c)
+
+
+def _tuples(value: Any) -> Any:
+  if isinstance(value, dict):
+    return {k: _tuples(v) for k, v in value.items()}
+  if isinstance(value, list):
+    return tuple(_tuples(v) for v in value)
+  return value
+
+
+def from_json(text: str) -> ml_collections.ConfigDict:
+  """The ConfigDict a run saved as config.json (lists back to tuples)."""
+  return ml_collections.ConfigDict(_tuples(json.loads(text)))
 
 
 def tiny_config(method: str = "none", num_envs: int = 8, num_steps: int = 8,

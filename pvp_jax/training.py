@@ -39,7 +39,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from pvp_jax import ppo, tsd
-from pvp_jax.config import validate
+from pvp_jax.config import validate, with_method_defaults
 from pvp_jax.gae import bootstrap_timeouts, compute_gae
 from pvp_jax.networks import ActorCritic, make_actor_critic
 from pvp_jax.srl import SRLDims, SRLMethod, SRLState, make_method
@@ -323,6 +323,10 @@ class Trainer:
       action = jnp.where(student_acts, student, action)
     value = self.net.value(learner.params, self.critic_input(nobs))
     return action, log_prob, mean, value
+
+  def rollout(self, state: TrainState):
+    """The training rollout alone (for benchmarks): (learner, env_state, traj, last_obs)."""
+    return self._rollout(state)
 
   def _rollout(self, state: TrainState, student_acts=None):
     """num_steps env steps for all seeds. Returns the learner (rng advanced), the env
@@ -649,7 +653,7 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   networks, the SRL method and the device mesh."""
   import envs as env_registry  # noqa: PLC0415 (keeps pvp_jax importable without envs)
 
-  validate(config)
+  config = validate(with_method_defaults(config))
   if env is None:
     overrides = config.env.overrides
     overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)

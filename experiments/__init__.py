@@ -1,0 +1,1 @@
+"""Experiment configs (`python -m pvp_jax.train --config experiments/<name>.py`)."""

@@ -1,0 +1,135 @@
+"""Sweep launcher: a grid of config overrides, every point training its seeds vmapped in
+one program.
+
+    python -m pvp_jax.sweep --config experiments/mimic.py --workdir runs/sweep \\
+        --grid srl.coef=0.1,0.5,1.0 --grid srl.interval=1,50,100 --seeds 3 \\
+        [--set srl.method=pvp] [--jobs 2]
+
+Each point gets its own workdir named after its values; a point whose run finished is
+skipped, an interrupted one resumes from its last checkpoint. With `--jobs N` points run
+N at a time in subprocesses, each on its own GPU (CUDA_VISIBLE_DEVICES).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import itertools
+import os
+import pathlib
+import subprocess
+import sys
+from typing import Any, Sequence
+
+from pvp_jax import train
+
+
+def parse_value(text: str) -> Any:
+  """'0.5' -> 0.5, '3' -> 3, 'True' -> True, 'pvp' -> 'pvp'."""
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    return text
+
+
+def parse_assignment(text: str, flag: str) -> tuple[str, str]:
+  key, sep, values = text.partition("=")
+  if not sep or not key or not values:
+    raise ValueError(f"{flag} {text!r}: expected KEY=VALUE[,VALUE...], e.g. srl.coef=0.1,0.5")
+  return key.strip(), values
+
+
+def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
+  """Cartesian product of `KEY=V1,V2,...` entries, in the order given."""
+  axes = []
+  for entry in grid:
+    key, values = parse_assignment(entry, "--grid")
+    if any(key == k for k, _ in axes):
+      raise ValueError(f"--grid key {key!r} given twice")
+    axes.append((key, [parse_value(v) for v in values.split(",")]))
+  return [dict(zip([k for k, _ in axes], combo))
+          for combo in itertools.product(*[v for _, v in axes])]
+
+
+def point_name(point: dict[str, Any]) -> str:
+  if not point:
+    return "base"
+  return "__".join(f"{k}={v}" for k, v in point.items()).replace("/", "-")
+
+
+def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
+  return [f"--config={config_path}"] + [f"--config.{k}={v}" for k, v in overrides.items()]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m pvp_jax.sweep", description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--config", required=True, help="experiment config file")
+  parser.add_argument("--workdir", required=True, type=pathlib.Path)
+  parser.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
+  parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="override applied to every point")
+  parser.add_argument("--seeds", type=int, default=1, help="seeds per point (vmapped)")
+  parser.add_argument("--jobs", type=int, default=1,
+                      help="points run at once, one per GPU (subprocesses)")
+  args = parser.parse_args(argv)
+  if args.seeds < 1:
+    parser.error(f"--seeds {args.seeds}: must be >= 1")
+  if args.jobs < 1:
+    parser.error(f"--jobs {args.jobs}: must be >= 1")
+  try:
+    points = grid_points(args.grid)
+    common = dict(parse_assignment(s, "--set") for s in args.set)
+  except ValueError as e:
+    parser.error(str(e))
+  common = {k: parse_value(v) for k, v in common.items()}
+  common["num_seeds"] = args.seeds
+
+  # Validate every point before anything runs, so a typo fails in seconds.
+  for point in points:
+    train.load_config(args.config, {**common, **point})
+
+  args.workdir.mkdir(parents=True, exist_ok=True)
+  todo = []
+  for point in points:
+    workdir = args.workdir / point_name(point)
+    if train.is_finished(workdir):
+      print(f"[sweep] {workdir.name}: finished, skipped")
+      continue
+    todo.append((point, workdir))
+  print(f"[sweep] {len(points)} points x {args.seeds} seeds; {len(todo)} to run")
+
+  if args.jobs == 1:
+    for point, workdir in todo:
+      print(f"[sweep] {workdir.name}")
+      config = train.load_config(args.config, {**common, **point})
+      train.run(config, workdir, resume=train.has_checkpoint(workdir))
+    return 0
+
+  running: list[tuple[subprocess.Popen, str, str]] = []
+  failed = []
+  queue = list(todo)
+  free_gpus = list(range(args.jobs))
+  while queue or running:
+    while queue and free_gpus:
+      point, workdir = queue.pop(0)
+      gpu = free_gpus.pop(0)
+      cmd = [sys.executable, "-m", "pvp_jax.train", f"--workdir={workdir}",
+             *_config_flags(args.config, {**common, **point})]
+      if train.has_checkpoint(workdir):
+        cmd.append("--resume")
+      env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
+      print(f"[sweep] {workdir.name} on GPU {gpu}")
+      running.append((subprocess.Popen(cmd, env=env), str(gpu), workdir.name))
+    proc, gpu, name = running.pop(0)
+    if proc.wait() != 0:
+      failed.append(name)
+    free_gpus.append(int(gpu))
+  if failed:
+    print(f"[sweep] failed points: {failed}", file=sys.stderr)
+    return 1
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,192 @@
+"""Training command line.
+
+    python -m pvp_jax.train --config experiments/velocity.py --workdir runs/vel \\
+        [--config.srl.method=pvp] [--config.num_seeds=3] [--config.smoke=True]
+    python -m pvp_jax.train --resume runs/vel       # continue a killed run
+
+The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
+The workdir receives `config.json` (the resolved config), `run_info.json` (package
+version, git commit, devices), `metrics.jsonl`, TensorBoard events and `checkpoints/`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import pathlib
+import sys
+import time
+from typing import Any, Sequence
+
+import jax
+import ml_collections
+import numpy as np
+
+import pvp_jax
+from pvp_jax import config as config_lib
+from pvp_jax.checkpoint import Checkpointer
+from pvp_jax.logger import Progress, RunLogger, git_commit, to_scalars
+
+CONFIG_FILE = "config.json"
+RUN_INFO_FILE = "run_info.json"
+DONE_FILE = "DONE"
+
+
+def load_config_file(path: str | pathlib.Path) -> ml_collections.ConfigDict:
+  """`get_config()` of an experiment file (the same files config_flags reads)."""
+  path = pathlib.Path(path)
+  if not path.is_file():
+    raise FileNotFoundError(f"config file {path} does not exist")
+  spec = importlib.util.spec_from_file_location(f"pvp_experiment_{path.stem}", path)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  if not hasattr(module, "get_config"):
+    raise AttributeError(f"config file {path} defines no get_config()")
+  return module.get_config()
+
+
+def set_dotted(config: ml_collections.ConfigDict, key: str, value: Any) -> None:
+  """config['a.b.c'] = value with the same unknown-key and type checks as the CLI."""
+  node = config
+  parts = key.split(".")
+  for i, part in enumerate(parts[:-1]):
+    if part not in node or not isinstance(node[part], ml_collections.ConfigDict):
+      raise KeyError(f"unknown config key {'.'.join(parts[:i + 1])!r} (in {key!r})")
+    node = node[part]
+  leaf = parts[-1]
+  if leaf not in node:
+    raise KeyError(f"unknown config key {key!r}; allowed here: {sorted(node.keys())}")
+  if isinstance(node.get(leaf), tuple) and isinstance(value, list):
+    value = tuple(value)
+  try:
+    node[leaf] = value
+  except TypeError as e:
+    raise TypeError(f"config key {key!r} got {value!r}: {e}") from e
+
+
+def load_config(path: str | pathlib.Path,
+                overrides: dict[str, Any] | None = None) -> ml_collections.ConfigDict:
+  """Experiment file + dotted overrides, resolved and validated."""
+  config = load_config_file(path)
+  for key, value in (overrides or {}).items():
+    set_dotted(config, key, value)
+  return config_lib.resolve(config)
+
+
+def has_checkpoint(workdir: str | pathlib.Path) -> bool:
+  directory = pathlib.Path(workdir) / "checkpoints"
+  return directory.is_dir() and any(p.name.isdigit() for p in directory.iterdir())
+
+
+def is_finished(workdir: str | pathlib.Path) -> bool:
+  return (pathlib.Path(workdir) / DONE_FILE).exists()
+
+
+def saved_config(workdir: str | pathlib.Path) -> ml_collections.ConfigDict:
+  path = pathlib.Path(workdir) / CONFIG_FILE
+  if not path.exists():
+    raise FileNotFoundError(f"--resume {workdir}: no {CONFIG_FILE} there; is it a run folder?")
+  return config_lib.from_json(path.read_text())
+
+
+def _seed_scalars(metrics: dict[str, np.ndarray], seed: int, index: int) -> dict[str, float]:
+  return to_scalars({k: v[seed, index] for k, v in metrics.items()})
+
+
+def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
+        resume: bool = False, progress: bool = True) -> dict[str, Any]:
+  """Trains `config` (already resolved) in `workdir`; returns the last iteration's
+  seed-mean scalars. With `resume`, continues from the latest checkpoint."""
+  from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
+
+  workdir = pathlib.Path(workdir)
+  workdir.mkdir(parents=True, exist_ok=True)
+  trainer = make_trainer(config)
+  state = trainer.init()
+  checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
+  start = 0
+  if resume:
+    state, meta = checkpointer.restore(state)
+    start = int(meta["iteration"])
+    print(f"[pvp_jax] resumed {workdir} at iteration {start}")
+  (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
+  (workdir / RUN_INFO_FILE).write_text(json.dumps({
+      "pvp_jax_version": pvp_jax.__version__, "git_commit": git_commit(pathlib.Path(
+          __file__).parent), "jax_version": jax.__version__,
+      "devices": [str(d) for d in jax.devices()], "argv": sys.argv,
+      "started": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=2))
+  logger = RunLogger(workdir, tensorboard=bool(config.log.tensorboard),
+                     wandb=bool(config.log.wandb), wandb_project=config.log.wandb_project,
+                     wandb_mode=config.log.wandb_mode, run_name=workdir.name,
+                     config=config.to_dict(), resume_iteration=start if resume else None)
+  steps_per_iteration = int(config.num_envs) * int(config.num_steps)  # per seed
+  total = int(config.num_iterations)
+  bar = Progress(total, start, steps_per_iteration * trainer.num_seeds, disable=not progress)
+  chunk = int(config.log.every)
+  last: dict[str, float] = {}
+  iteration = start
+  try:
+    while iteration < total:
+      n = min(chunk, total - iteration)
+      state, metrics = trainer.run(state, n)
+      metrics = jax.device_get(metrics)
+      last = {k: float(np.nanmean(v[:, -1])) if np.isfinite(v[:, -1]).any() else float("nan")
+              for k, v in metrics.items()}
+      sps = bar.update(n, iteration + n - 1, last.get("episode/return"))
+      for i in range(n):
+        for seed in range(trainer.num_seeds):
+          scalars = _seed_scalars(metrics, seed, i)
+          scalars["env_steps"] = float((iteration + i + 1) * steps_per_iteration)
+          scalars["perf/env_steps_per_s"] = sps
+          logger.log(iteration + i, scalars, seed=seed)
+      iteration += n
+      if iteration % int(config.checkpoint.every) == 0 or iteration == total:
+        checkpointer.save(iteration, state, {"iteration": iteration,
+                                             "config": json.loads(config.to_json_best_effort())})
+  finally:
+    bar.close()
+    logger.close()
+    checkpointer.close()
+  (workdir / DONE_FILE).write_text(f"{iteration}\n")
+  return last
+
+
+def main(argv: Sequence[str]) -> None:
+  from absl import app, flags, logging  # noqa: PLC0415
+
+  del argv
+  logging.set_verbosity(logging.WARNING)  # orbax logs every save at INFO
+  flags_ = flags.FLAGS
+  config = flags_.config
+  if flags_.resume:
+    workdir = pathlib.Path(flags_.resume)
+    if config is None:
+      config = saved_config(workdir)
+    config = config_lib.resolve(config)
+    run(config, workdir, resume=has_checkpoint(workdir), progress=not flags_.no_progress)
+    return
+  if config is None:
+    raise app.UsageError("--config is required (e.g. --config experiments/velocity.py), "
+                         "or --resume WORKDIR")
+  workdir = flags_.workdir or f"runs/{config.env.name}_{config.srl.method}_{int(time.time())}"
+  config = config_lib.resolve(config)
+  if has_checkpoint(workdir):
+    raise app.UsageError(f"workdir {workdir} already holds checkpoints; continue it with "
+                         f"--resume {workdir} or choose another --workdir")
+  run(config, workdir, progress=not flags_.no_progress)
+
+
+def _define_flags():
+  from absl import flags  # noqa: PLC0415
+  from ml_collections import config_flags  # noqa: PLC0415
+  config_flags.DEFINE_config_file("config", None, "experiment config file (experiments/*.py)",
+                                  lock_config=True)
+  flags.DEFINE_string("workdir", None, "run folder (default runs/<task>_<method>_<time>)")
+  flags.DEFINE_string("resume", None, "continue the run in this folder from its last checkpoint")
+  flags.DEFINE_bool("no_progress", False, "no progress bar")
+
+
+if __name__ == "__main__":
+  from absl import app  # noqa: PLC0415
+  _define_flags()
+  app.run(main)

@@ -1,0 +1,135 @@
+"""The training CLI, config validation, checkpoint resume, sweeps and plots (CPU)."""
+
+import glob
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from pvp_jax import config as config_lib
+from pvp_jax import plot, sweep, train
+from pvp_jax.checkpoint import CheckpointError
+from pvp_jax.logger import read_metrics
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+POINTMASS = str(ROOT / "experiments" / "pointmass.py")
+TINY = {"num_envs": 8, "num_steps": 8, "log.every": 2, "checkpoint.every": 2,
+        "network.policy_encoder": (16,), "network.value_encoder": (16,),
+        "network.policy_head": (16,), "network.value_head": (16,),
+        "srl.pvp.predictor_hidden": 16}
+
+
+def _tiny(**overrides):
+  return train.load_config(POINTMASS, {**TINY, **overrides})
+
+
+def _records(workdir):
+  """Metrics without wall-clock timings, for equality checks."""
+  return [{k: v for k, v in r.items() if not k.startswith("perf/")}
+          for r in read_metrics(workdir)]
+
+
+def test_config_errors_name_key_value_and_allowed():
+  with pytest.raises(KeyError, match="srl.cof"):
+    train.load_config(POINTMASS, {"srl.cof": 0.1})
+  with pytest.raises(config_lib.ConfigError, match="'srl.data_proportion' got 1.5.*allowed"):
+    train.load_config(POINTMASS, {"srl.data_proportion": 1.5})
+  with pytest.raises(config_lib.ConfigError, match="'srl.method' got 'byol'.*tsd"):
+    train.load_config(POINTMASS, {"srl.method": "byol"})
+  with pytest.raises(config_lib.ConfigError, match="'checkpoint.every' got 3.*multiple"):
+    train.load_config(POINTMASS, {"log.every": 2, "checkpoint.every": 3})
+  with pytest.raises(TypeError, match="'num_envs' got 'many'"):
+    train.load_config(POINTMASS, {"num_envs": "many"})
+  with pytest.raises(KeyError, match="unknown config key .env.overrides.bogus."):
+    train.load_config(POINTMASS, {"env.overrides.bogus": 1})
+
+
+def test_method_defaults_smoke_and_cpu_fallback():
+  assert train.load_config(POINTMASS, {"srl.method": "vae"}).srl.coef == 0.1
+  assert train.load_config(POINTMASS, {"srl.method": "pvp"}).srl.coef == 0.5
+  assert train.load_config(POINTMASS, {"srl.method": "pvp", "srl.coef": 1.0}).srl.coef == 1.0
+  tsd = train.load_config(POINTMASS, {"srl.method": "tsd"})
+  assert (tsd.algorithm, tsd.srl.method) == ("tsd", "none")
+  smoke = train.load_config(str(ROOT / "experiments" / "velocity.py"), {"smoke": True})
+  assert (smoke.num_envs, smoke.num_iterations, smoke.log.every) == (4, 2, 1)
+  full = train.load_config_file(str(ROOT / "experiments" / "velocity.py"))
+  cpu = config_lib.resolve(full, backend="cpu")
+  assert cpu.num_envs == config_lib.CPU_FALLBACK_NUM_ENVS
+  gpu = config_lib.resolve(full, backend="gpu")
+  assert (gpu.num_envs, gpu.num_iterations) == (4096, 30000)
+
+
+def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
+  config = _tiny(num_iterations=4)
+  full, part = tmp_path / "full", tmp_path / "part"
+  train.run(config, full, progress=False)
+  records = _records(full)
+  assert [r["iteration"] for r in records] == [0, 1, 2, 3]
+  assert glob.glob(str(full / "tensorboard" / "seed_0" / "events.out.tfevents*"))
+  assert json.loads((full / "run_info.json").read_text())["pvp_jax_version"]
+  assert train.is_finished(full) and train.has_checkpoint(full)
+
+  # A run killed after iteration 2, then continued from its checkpoint.
+  train.run(_tiny(num_iterations=2), part, progress=False)
+  saved = train.saved_config(part)
+  saved.num_iterations = 4
+  train.run(config_lib.resolve(saved), part, resume=True, progress=False)
+  assert _records(part) == records
+
+  # A corrupted latest checkpoint is reported, and the older one is left intact.
+  for f in glob.glob(str(part / "checkpoints" / "4" / "**"), recursive=True):
+    if os.path.isfile(f) and os.path.getsize(f) > 0:
+      with open(f, "r+b") as fh:
+        fh.truncate(2)
+  with pytest.raises(CheckpointError, match="unreadable"):
+    train.run(config_lib.resolve(saved), part, resume=True, progress=False)
+  assert (part / "checkpoints" / "2").is_dir()
+  # A checkpoint of another network shape is refused with the differing leaf.
+  other = _tiny(num_iterations=4, **{"network.policy_encoder": (8,)})
+  with pytest.raises(CheckpointError, match="does not fit.*policy_encoder"):
+    train.run(other, full, resume=True, progress=False)
+
+
+def test_cli_overrides_and_errors(tmp_path):
+  cmd = [sys.executable, "-m", "pvp_jax.train", f"--config={POINTMASS}",
+         f"--workdir={tmp_path / 'cli'}", "--no_progress", "--config.num_iterations=2",
+         "--config.log.every=1", "--config.checkpoint.every=1", "--config.num_envs=8",
+         "--config.num_steps=8", "--config.srl.method=simsiam"]
+  out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+  assert out.returncode == 0, out.stderr[-3000:]
+  saved = json.loads((tmp_path / "cli" / "config.json").read_text())
+  assert saved["srl"]["method"] == "simsiam" and saved["srl"]["coef"] == 0.5
+  assert len(read_metrics(tmp_path / "cli")) == 2
+  bad = subprocess.run(cmd[:-1] + ["--config.srl.interval=0"], capture_output=True,
+                       text=True, timeout=600)
+  assert bad.returncode != 0 and "'srl.interval' got 0" in bad.stderr
+
+
+def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
+  args = ["--config", POINTMASS, "--workdir", str(tmp_path), "--seeds", "2",
+          "--grid", "srl.coef=0.1,0.5", "--set", "srl.method=pvp", "--set", "num_iterations=2"]
+  args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
+  assert sweep.main(args) == 0
+  points = sorted(p.name for p in tmp_path.iterdir())
+  assert points == ["srl.coef=0.1", "srl.coef=0.5"]
+  records = read_metrics(tmp_path / "srl.coef=0.1")
+  assert sorted({r["seed"] for r in records}) == [0, 1]
+  assert json.loads((tmp_path / "srl.coef=0.5" / "config.json").read_text())["srl"]["coef"] == 0.5
+  assert sweep.main(args) == 0
+  assert capsys.readouterr().out.count("finished, skipped") == 2
+  assert plot.main([str(tmp_path), "--terms"]) == 0
+  assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
+  summary = (tmp_path / "plots" / "summary.md").read_text()
+  assert "srl.coef=0.1" in summary and "srl.coef=0.5" in summary
+
+
+def test_smoke_run_on_oli_velocity(tmp_path):
+  config = train.load_config(str(ROOT / "experiments" / "velocity.py"),
+                             {"smoke": True, "srl.method": "pvp"})
+  last = train.run(config, tmp_path, progress=False)
+  assert len(read_metrics(tmp_path)) == 2
+  assert "env/reward/tracking_lin_vel" in last and "srl/loss" in last
+  assert train.has_checkpoint(tmp_path)
