@@ -45,9 +45,12 @@ def _peak_memory_gb() -> float | None:
   return None if peak is None else peak / 2**30
 
 
-def physics_only(env, num_envs: int, repeats: int, steps: int = 20) -> float:
-  """Env steps/s of the bare MJX physics (n_substeps mjx.step per env step)."""
+def physics_only(env, num_envs: int, repeats: int, steps: int = 20) -> float | None:
+  """Env steps/s of the bare MJX physics (n_substeps mjx.step per env step); None for
+  an env without an MJX model."""
   from mujoco import mjx  # noqa: PLC0415
+  if not hasattr(env, "sys") or not hasattr(env, "n_substeps"):
+    return None
   model = env.sys
   reset_state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
   data = reset_state.pipeline_state
