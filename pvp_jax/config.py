@@ -235,9 +235,8 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
   s = "srl."
   _choice(c, s + "method", SRL_METHODS)
-  if c.srl.coef is None:
-    _fail("srl.coef", None, "a number >= 0 (lambda); `resolve` fills in the method's default")
-  _float(c, s + "coef", low=0.0, what="a number >= 0 (lambda)")
+  if c.srl.coef is not None:  # None: the method's paper value (with_method_defaults)
+    _float(c, s + "coef", low=0.0, what="a number >= 0 (lambda)")
   _int(c, s + "interval", low=1, what="an integer >= 1 (PPO iterations)")
   _float(c, s + "data_proportion", low=0.0, high=1.0, low_open=True)
   _choice(c, s + "target_encoder", TARGET_ENCODERS)
@@ -323,17 +322,22 @@ def with_method_defaults(config: ml_collections.ConfigDict) -> ml_collections.Co
   return c
 
 
-def shrink_to_smoke(c: ml_collections.ConfigDict) -> None:
-  """Seconds-long CPU run of any experiment: few envs, steps and iterations, tiny
-  networks; every code path (rollout, GAE, update, SRL, logging, checkpoints) still runs."""
-  c.num_envs, c.num_steps, c.num_iterations = 4, 8, 2
+def _tiny_networks(c: ml_collections.ConfigDict) -> None:
+  """Tiny networks and SRL heads, a one-iteration TSD teacher phase."""
   c.network.policy_encoder = c.network.value_encoder = (32, 16)
   c.network.policy_head = c.network.value_head = (16,)
   c.srl.pvp.predictor_hidden = c.srl.simsiam.predictor_hidden = 32
   c.srl.spr.transition_hidden, c.srl.spr.projector_dim, c.srl.spr.horizon = 32, 16, 3
   c.srl.vae.latent_dim, c.srl.vae.decoder_hidden = 8, (16,)
-  c.ppo.num_minibatches = 2
   c.tsd.teacher_iterations = 1
+
+
+def shrink_to_smoke(c: ml_collections.ConfigDict) -> None:
+  """Seconds-long CPU run of any experiment: few envs, steps and iterations, tiny
+  networks; every code path (rollout, GAE, update, SRL, logging, checkpoints) still runs."""
+  c.num_envs, c.num_steps, c.num_iterations = 4, 8, 2
+  _tiny_networks(c)
+  c.ppo.num_minibatches = 2
   if "log" in c:
     c.log.every = c.checkpoint.every = 1
 
@@ -378,12 +382,7 @@ def tiny_config(method: str = "none", num_envs: int = 8, num_steps: int = 8,
   """Tiny networks and batches for tests and smoke runs (pointmass task by default)."""
   c = default_config()
   c.num_envs, c.num_steps, c.num_seeds = num_envs, num_steps, num_seeds
-  c.network.policy_encoder = c.network.value_encoder = (32, 16)
-  c.network.policy_head = c.network.value_head = (16,)
-  c.srl.pvp.predictor_hidden = c.srl.simsiam.predictor_hidden = 32
-  c.srl.spr.transition_hidden, c.srl.spr.projector_dim, c.srl.spr.horizon = 32, 16, 3
-  c.srl.vae.latent_dim, c.srl.vae.decoder_hidden = 8, (16,)
-  c.tsd.teacher_iterations = 1
+  _tiny_networks(c)
   if method == "tsd":
     c.algorithm = "tsd"
   elif method == "symmetric":
