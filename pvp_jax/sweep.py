@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
       train.run(config, workdir, resume=train.has_checkpoint(workdir))
     return 0
 
-  running: list[tuple[subprocess.Popen, str, str]] = []
+  running: list[tuple[subprocess.Popen, int, str]] = []
   failed = []
   queue = list(todo)
   free_gpus = list(range(args.jobs))
@@ -114,17 +114,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     while queue and free_gpus:
       point, workdir = queue.pop(0)
       gpu = free_gpus.pop(0)
-      cmd = [sys.executable, "-m", "pvp_jax.train", f"--workdir={workdir}",
-             *_config_flags(args.config, {**common, **point})]
-      if train.has_checkpoint(workdir):
-        cmd.append("--resume")
+      cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress"]
+      if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
+        cmd.append(f"--resume={workdir}")
+      else:
+        cmd += [f"--workdir={workdir}", *_config_flags(args.config, {**common, **point})]
       env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
       print(f"[sweep] {workdir.name} on GPU {gpu}")
-      running.append((subprocess.Popen(cmd, env=env), str(gpu), workdir.name))
+      running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))
     proc, gpu, name = running.pop(0)
     if proc.wait() != 0:
       failed.append(name)
-    free_gpus.append(int(gpu))
+    free_gpus.append(gpu)
   if failed:
     print(f"[sweep] failed points: {failed}", file=sys.stderr)
     return 1
