@@ -133,3 +133,13 @@ def test_smoke_run_on_oli_velocity(tmp_path):
   assert len(read_metrics(tmp_path)) == 2
   assert "env/reward/tracking_lin_vel" in last and "srl/loss" in last
   assert train.has_checkpoint(tmp_path)
+
+
+def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
+  args = ["--config", POINTMASS, "--workdir", str(tmp_path), "--jobs", "2",
+          "--grid", "srl.interval=1,2", "--set", "srl.method=vae", "--set", "num_iterations=2"]
+  args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
+  assert sweep.main(args) == 0
+  for point in ("srl.interval=1", "srl.interval=2"):
+    assert train.is_finished(tmp_path / point)
+    assert len(read_metrics(tmp_path / point)) == 2
