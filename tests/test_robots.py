@@ -513,17 +513,32 @@ def test_oli_armature_ranges_and_limits_from_vendor_files(oli, shared_dir):
   assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
 
 
-def test_oli_xml_is_the_generator_output(shared_dir):
-  """robots/oli/oli.xml is exactly what scripts/build_oli_mjcf.py makes of LimX's files."""
+def _import_script(name: str):
   sys.path.insert(0, str(REPO_ROOT / "scripts"))
   try:
-    build = importlib.import_module("build_oli_mjcf")
+    return importlib.import_module(name)
   finally:
     sys.path.remove(str(REPO_ROOT / "scripts"))
+
+
+def test_oli_xml_is_the_generator_output(shared_dir):
+  """robots/oli/oli.xml is exactly what scripts/build_oli_mjcf.py makes of LimX's files."""
+  build = _import_script("build_oli_mjcf")
   from robots.oli import constants
   xml, height = build.build_mjcf(shared_dir / OLI_VENDOR / "HU_D04_01.urdf",
                                  shared_dir / OLI_VENDOR / "HU_D04_01.srdf")
   assert xml == constants.ROBOT_XML.read_text(), "rerun scripts/build_oli_mjcf.py"
+  assert height == constants.STAND_BASE_HEIGHT
+
+
+def test_g1_xml_is_the_generator_output(shared_dir):
+  """robots/g1/{g1,scene}.xml are exactly what scripts/build_g1_mjcf.py makes of Unitree's
+  MJCF (the generator also checks that the visual geoms add no mass)."""
+  build = _import_script("build_g1_mjcf")
+  from robots.g1 import constants
+  robot_xml, scene_xml, height = build.build_mjcf(shared_dir / G1_VENDOR / "g1_29dof.xml")
+  assert robot_xml == constants.ROBOT_XML.read_text(), "rerun scripts/build_g1_mjcf.py"
+  assert scene_xml == constants.SCENE_XML.read_text(), "rerun scripts/build_g1_mjcf.py"
   assert height == constants.STAND_BASE_HEIGHT
 
 
