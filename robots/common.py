@@ -38,19 +38,19 @@ class RobotSpec:
     return len(self.joint_names)
 
 
+def _joint_ids(model: mujoco.MjModel, spec: RobotSpec) -> list[int]:
+  ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in spec.joint_names]
+  missing = [n for n, i in zip(spec.joint_names, ids) if i < 0]
+  if missing:
+    raise KeyError(f"{spec.name}: joints {missing} are not in the model")
+  return ids
+
+
 def joint_qpos_indices(model: mujoco.MjModel, spec: RobotSpec) -> np.ndarray:
   """qpos addresses of the actuated joints in deploy order."""
-  ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in spec.joint_names]
-  if min(ids) < 0:
-    missing = [n for n, i in zip(spec.joint_names, ids) if i < 0]
-    raise KeyError(f"{spec.name}: joints {missing} are not in the model")
-  return np.asarray(model.jnt_qposadr[ids], dtype=np.int32)
+  return np.asarray(model.jnt_qposadr[_joint_ids(model, spec)], dtype=np.int32)
 
 
 def joint_dof_indices(model: mujoco.MjModel, spec: RobotSpec) -> np.ndarray:
   """qvel/dof addresses of the actuated joints in deploy order."""
-  ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in spec.joint_names]
-  if min(ids) < 0:
-    missing = [n for n, i in zip(spec.joint_names, ids) if i < 0]
-    raise KeyError(f"{spec.name}: joints {missing} are not in the model")
-  return np.asarray(model.jnt_dofadr[ids], dtype=np.int32)
+  return np.asarray(model.jnt_dofadr[_joint_ids(model, spec)], dtype=np.int32)
