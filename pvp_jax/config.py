@@ -21,7 +21,7 @@ CLI_METHODS = SRL_METHODS + ("tsd",)
 # srl.coef is left unset.
 DEFAULT_SRL_COEF = {"none": 0.0, "pvp": 0.5, "simsiam": 0.5, "spr": 0.5, "vae": 0.1}
 WANDB_MODES = ("online", "offline", "disabled")
-CPU_FALLBACK_NUM_ENVS = 64
+CPU_FALLBACK_NUM_ENVS = 32
 CPU_FALLBACK_NUM_ITERATIONS = 50
 ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
