@@ -1,7 +1,6 @@
 """Checkpoint manifest checks, JSONL/TensorBoard logging and the plot/summary tool."""
 
 import glob
-import json
 import os
 
 import jax
