@@ -454,7 +454,7 @@ class VelocityEnv(brax_base.Env):
     action = jp.clip(action, -cfg.action_clip, cfg.action_clip)
     data, info["push_steps_left"] = self._maybe_push(data0, info["push_steps_left"], k_push)
     data = data.replace(ctrl=self._default_q + action * self._action_scale)
-    data = jax.lax.fori_loop(0, self._n_substeps, lambda _, d: mjx.step(self.sys, d), data)
+    data = self.simulate(data)
 
     command = info["command"]
     q = self._measure(data)
@@ -501,6 +501,11 @@ class VelocityEnv(brax_base.Env):
     done = (fall | ~finite).astype(jp.float32)
     return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
                          metrics=metrics, info=info)
+
+  def simulate(self, data: mjx.Data) -> mjx.Data:
+    """The physics of one control step (n_substeps mjx.step with ctrl held); a
+    subclass may replace it, e.g. by a MuJoCo C reference at another timestep."""
+    return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: mjx.step(self.sys, d), data)
 
   # -------------------------------------------------------------- episode state
 
