@@ -6,6 +6,7 @@ for the privileged height scan and for terrain-relative base heights."""
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import jax.numpy as jp
 import ml_collections
@@ -118,10 +119,11 @@ def floor_geom_name(spec: mujoco.MjSpec) -> str:
   return planes[0].name
 
 
-def rough_scene(xml_path, terrain: Terrain) -> mujoco.MjModel:
-  """The robot scene with its floor plane replaced by the terrain heightfield. The
-  floor keeps its name, so explicit floor-foot <pair>s now target the heightfield."""
-  spec = mujoco.MjSpec.from_file(str(xml_path))
+def rough_scene(scene: str | os.PathLike | mujoco.MjSpec, terrain: Terrain) -> mujoco.MjModel:
+  """The robot scene (an MJCF path or an MjSpec, edited in place) with its floor plane
+  replaced by the terrain heightfield. The floor keeps its name, so explicit floor-foot
+  <pair>s now target the heightfield."""
+  spec = scene if isinstance(scene, mujoco.MjSpec) else mujoco.MjSpec.from_file(str(scene))
   name = floor_geom_name(spec)
   floor = next(g for g in spec.worldbody.geoms if g.name == name)
   hmin, hmax = float(terrain.heights.min()), float(terrain.heights.max())

@@ -73,7 +73,8 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
       # docs/benchmarks.md); None keeps the robot file's value.
       physics=dict(iterations=ml_collections.config_dict.placeholder(int),
                    ls_iterations=ml_collections.config_dict.placeholder(int),
-                   cone="pyramidal", jacobian="auto", impl="jax"),
+                   cone="pyramidal", jacobian="auto", impl="jax",
+                   self_collisions=True),   # False keeps only the floor <pair>s
       action_clip=100.0,          # deploy clips actions and observations to +-100
       obs_clip=100.0,
       history_length=5,           # proprio frames, newest first
@@ -124,6 +125,15 @@ PHYSICS_JACOBIANS = {"auto": mujoco.mjtJacobian.mjJAC_AUTO,
                      "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
 
 
+def remove_self_collision_pairs(scene: mujoco.MjSpec) -> None:
+  """Deletes the explicit contact pairs that do not involve the floor (the robots
+  collide through <pair>s only), in place: a speed lever (fewer constraint rows)."""
+  floor = terrain.floor_geom_name(scene)
+  for pair in list(scene.pairs):
+    if floor not in (pair.geomname1, pair.geomname2):
+      scene.delete(pair)
+
+
 def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDict) -> None:
   """Timestep and solver settings of the task config, on the MuJoCo model (so the MJX
   model and a MuJoCo C reference built from it agree)."""
@@ -172,6 +182,8 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   _check(ph.cone in PHYSICS_CONES, "physics.cone", ph.cone, f"one of {list(PHYSICS_CONES)}")
   _check(ph.jacobian in PHYSICS_JACOBIANS, "physics.jacobian", ph.jacobian,
          f"one of {list(PHYSICS_JACOBIANS)}")
+  _check(isinstance(ph.self_collisions, bool), "physics.self_collisions", ph.self_collisions,
+         "True or False")
   _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
   _check(cfg.action_clip > 0, "action_clip", cfg.action_clip, "> 0")
   _check(cfg.obs_clip > 0, "obs_clip", cfg.obs_clip, "> 0")
@@ -289,10 +301,13 @@ class VelocityEnv(brax_base.Env):
     self._n_substeps = int(round(cfg.ctrl_dt / cfg.sim_dt))
 
     self._terrain = terrain.generate(cfg.terrain) if cfg.terrain.enabled else None
+    scene = mujoco.MjSpec.from_file(str(spec.xml_path))
+    if not cfg.physics.self_collisions:
+      remove_self_collision_pairs(scene)
     if self._terrain is None:
-      mj_model = robot.load_model()
+      mj_model = scene.compile()
     else:
-      mj_model = terrain.rough_scene(spec.xml_path, self._terrain)
+      mj_model = terrain.rough_scene(scene, self._terrain)
     apply_physics_options(mj_model, cfg)
     self._mj_model = mj_model
     self.sys = mjx.put_model(mj_model, impl=cfg.physics.impl)
@@ -453,7 +468,7 @@ class VelocityEnv(brax_base.Env):
     rng, k_push, k_cmd, k_noise, k_reset_cmd, k_reset_noise = jax.random.split(info["rng"], 6)
     action = jp.clip(action, -cfg.action_clip, cfg.action_clip)
     data, info["push_steps_left"] = self._maybe_push(data0, info["push_steps_left"], k_push)
-    data = data.replace(ctrl=self._default_q + action * self._action_scale)
+    data = data.replace(ctrl=self.ctrl_from_action(action))
     data = self.simulate(data)
 
     command = info["command"]
@@ -501,6 +516,10 @@ class VelocityEnv(brax_base.Env):
     done = (fall | ~finite).astype(jp.float32)
     return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
                          metrics=metrics, info=info)
+
+  def ctrl_from_action(self, action: jax.Array) -> jax.Array:
+    """Position targets of the actuators: default pose + scaled (clipped) action."""
+    return self._default_q + action * self._action_scale
 
   def simulate(self, data: mjx.Data) -> mjx.Data:
     """The physics of one control step (n_substeps mjx.step with ctrl held); a

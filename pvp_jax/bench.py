@@ -1,20 +1,24 @@
-"""Throughput benchmark: physics-only, rollout-only and full-training env steps/s.
+"""Throughput benchmark: physics-only, env-only, rollout-only and full-training env steps/s.
 
     python -m pvp_jax.bench --config experiments/velocity.py --num-envs 1024,4096,16384 \\
         --methods none,pvp,simsiam,spr,vae [--set env.overrides.sim_dt=0.005] \\
         [--out bench.json]
 
 For every env count: physics-only (the vmapped MJX substeps of one control step, no
-observation or reward), env-only (the wrapped env step with zero actions: physics,
-observations, rewards, resets), rollout-only (policy inference + env steps, the
+observation or reward), env-only (the wrapped env step: physics, observations, rewards,
+domain randomisation, resets), rollout-only (policy inference + env steps, the
 training rollout without the update), and full training (rollout + GAE + PPO/SRL
-update) per SRL method; compile time of the training step and peak device memory.
+update) per SRL method; the compile time of every row (first call minus a timed one)
+and peak device memory. Physics-only and env-only apply Gaussian actions of the initial policy's
+std (`--actions random`, the default): MJX's solver stops early once every env has
+converged, so zero actions on a resting robot (`--actions zero`) flatter the physics.
 Every number is the median of `--repeats` timed calls after two warm-up calls.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -27,16 +31,25 @@ import jax.numpy as jnp
 from pvp_jax import sweep, train
 
 
-def _timed(fn: Callable[[], Any], repeats: int) -> float:
-  """Median seconds of `fn()` (which must block) after two warm-up calls."""
+def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
+  """(compile seconds: the first call's time minus the median; median seconds of
+  `repeats` calls after a second warm-up call). `fn()` must block."""
+  t = time.perf_counter()
   fn()
+  first = time.perf_counter() - t
   fn()
   times = []
   for _ in range(repeats):
     t = time.perf_counter()
     fn()
     times.append(time.perf_counter() - t)
-  return statistics.median(times)
+  median = statistics.median(times)
+  return first - median, median
+
+
+def _actions(key, shape, std: float | None):
+  """The benchmark's actions: N(0, std^2) (an untrained policy's), zeros if std is None."""
+  return jnp.zeros(shape) if std is None else std * jax.random.normal(key, shape)
 
 
 def _peak_memory_gb() -> float | None:
@@ -45,50 +58,58 @@ def _peak_memory_gb() -> float | None:
   return None if peak is None else peak / 2**30
 
 
-def physics_only(env, num_envs: int, repeats: int, steps: int = 20) -> float | None:
-  """Env steps/s of the bare MJX physics (n_substeps mjx.step per env step); None for
-  an env without an MJX model."""
+def physics_only(env, num_envs: int, repeats: int, action_std: float | None,
+                 steps: int = 20) -> tuple[float, float] | None:
+  """(env steps/s, compile s) of the bare MJX physics: n_substeps mjx.step per env
+  step with the actuator targets of random actions; None for an env without MJX."""
   from mujoco import mjx  # noqa: PLC0415
-  if not hasattr(env, "sys") or not hasattr(env, "n_substeps"):
+  if not all(hasattr(env, a) for a in ("sys", "n_substeps", "ctrl_from_action")):
     return None
   model = env.sys
   reset_state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
-  data = reset_state.pipeline_state
   substeps = int(env.n_substeps)
+  step = jax.vmap(mjx.step, (None, 0))
 
   @jax.jit
-  def run(d):
-    def body(d, _):
-      d = jax.lax.fori_loop(0, substeps, lambda _, x: jax.vmap(mjx.step, (None, 0))(model, x), d)
+  def run(d, key):
+    def body(d, k):
+      ctrl = env.ctrl_from_action(_actions(k, (num_envs, env.action_size), action_std))
+      d = jax.lax.fori_loop(0, substeps, lambda _, x: step(model, x), d.replace(ctrl=ctrl))
       return d, None
-    return jax.lax.scan(body, d, None, length=steps)[0]
+    return jax.lax.scan(body, d, jax.random.split(key, steps))[0]
 
-  box = {"d": data}
+  box = {"d": reset_state.pipeline_state, "key": jax.random.PRNGKey(1)}
 
   def call():
-    box["d"] = run(box["d"])
+    box["key"], key = jax.random.split(box["key"])
+    box["d"] = run(box["d"], key)
     jax.block_until_ready(box["d"].qpos)
-  return num_envs * steps / _timed(call, repeats)
+  compile_s, median = _timed(call, repeats)
+  return num_envs * steps / median, compile_s
 
 
-def env_only(trainer, state, repeats: int, steps: int = 20) -> float:
+def env_only(trainer, state, repeats: int, action_std: float | None,
+             steps: int = 20) -> tuple[float, float]:
   env = trainer.wrapped_env
   n = trainer.num_seeds * trainer.num_envs
-  action = jnp.zeros((n, trainer.env.action_size))
+  shape = (n, trainer.env.action_size)
 
   @jax.jit
-  def run(s):
-    return jax.lax.scan(lambda s, _: (env.step(s, action), None), s, None, length=steps)[0]
+  def run(s, key):
+    body = lambda s, k: (env.step(s, _actions(k, shape, action_std)), None)  # noqa: E731
+    return jax.lax.scan(body, s, jax.random.split(key, steps))[0]
 
-  box = {"s": state.env_state}
+  box = {"s": state.env_state, "key": jax.random.PRNGKey(1)}
 
   def call():
-    box["s"] = run(box["s"])
+    box["key"], key = jax.random.split(box["key"])
+    box["s"] = run(box["s"], key)
     jax.block_until_ready(box["s"].reward)
-  return n * steps / _timed(call, repeats)
+  compile_s, median = _timed(call, repeats)
+  return n * steps / median, compile_s
 
 
-def rollout_only(trainer, state, repeats: int) -> float:
+def rollout_only(trainer, state, repeats: int) -> tuple[float, float]:
   run = jax.jit(lambda s: trainer.rollout(s)[1])
   box = {"e": state}
 
@@ -96,22 +117,20 @@ def rollout_only(trainer, state, repeats: int) -> float:
     env_state = run(box["e"])
     box["e"] = box["e"].replace(env_state=env_state)
     jax.block_until_ready(env_state.reward)
-  return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / _timed(call, repeats)
+  compile_s, median = _timed(call, repeats)
+  return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median, compile_s
 
 
 def training(trainer, state, repeats: int, iterations: int) -> tuple[float, float]:
-  """(env steps/s of `iterations` train steps per call, compile seconds)."""
-  t = time.perf_counter()
-  state, _ = trainer.run(state, iterations)
-  jax.block_until_ready(state.iteration)
-  compile_s = time.perf_counter() - t
+  """(env steps/s of `iterations` train steps per call, compile s). The state is
+  donated, as in the CLI."""
   box = {"s": state}
 
   def call():
-    box["s"], metrics = trainer.run(box["s"], iterations)
+    box["s"], _ = trainer.run(box["s"], iterations, donate=True)
     jax.block_until_ready(box["s"].iteration)
-  sps = (trainer.num_seeds * trainer.num_envs * trainer.config.num_steps * iterations
-         / _timed(call, repeats))
+  compile_s, median = _timed(call, repeats)
+  sps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps * iterations / median
   return sps, compile_s
 
 
@@ -123,54 +142,77 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--methods", default="none,pvp,simsiam,spr,vae",
                       help="SRL methods for the full-training rows ('' skips training)")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+  parser.add_argument("--variant", action="append", default=[], metavar="'NAME KEY=VALUE ...'",
+                      help="a named set of extra overrides (repeatable): every variant is "
+                           "measured in this process, on top of --set")
   parser.add_argument("--repeats", type=int, default=5)
   parser.add_argument("--iterations", type=int, default=2, help="train steps per timed call")
   parser.add_argument("--skip", default="", help="comma list of physics,env,rollout to skip")
+  parser.add_argument("--actions", default="random", choices=("random", "zero"),
+                      help="physics-only and env-only actions: N(0, network.init_std^2) or 0")
   parser.add_argument("--out", default=None, help="JSON output path")
   args = parser.parse_args(argv)
-  overrides = {k: sweep.parse_value(v)
-               for k, v in (sweep.parse_assignment(s, "--set") for s in args.set)}
+  overrides = _assignments(args.set, "--set")
+  variants = [_variant(v) for v in args.variant] or [("base", {})]
   env_counts = [int(n) for n in args.num_envs.split(",")]
   methods = [m for m in args.methods.split(",") if m]
   skip = set(filter(None, args.skip.split(",")))
   from pvp_jax.training import make_trainer  # noqa: PLC0415
 
   rows = []
-  for num_envs in env_counts:
-    base = {**overrides, "num_envs": num_envs, "num_seeds": 1}
+  for (name, extra), num_envs in itertools.product(variants, env_counts):
+    base = {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1}
     for i, method in enumerate(methods or ["none"]):
       config = train.load_config(args.config, {**base, "srl.method": method})
       trainer = make_trainer(config)
-      state = trainer.init()
-      row = {"num_envs": num_envs, "method": method, "task": config.env.name,
-             "substeps": int(getattr(trainer.env, "n_substeps", 0))}
-      if i == 0:
-        if "physics" not in skip:
-          row["physics_sps"] = physics_only(trainer.env, num_envs, args.repeats)
-        if "env" not in skip:
-          row["env_sps"] = env_only(trainer, state, args.repeats)
-        if "rollout" not in skip:
-          row["rollout_sps"] = rollout_only(trainer, state, args.repeats)
+      std = float(config.network.init_std) if args.actions == "random" else None
+      row = {"variant": name, "num_envs": num_envs, "method": method,
+             "task": config.env.name, "substeps": int(getattr(trainer.env, "n_substeps", 0))}
+      if i == 0 and "physics" not in skip:
+        physics = physics_only(trainer.env, num_envs, args.repeats, std)
+        if physics is not None:
+          row["physics_sps"], row["physics_compile_s"] = physics
+      needs_state = (i == 0 and not {"env", "rollout"} <= skip) or methods
+      state = trainer.init() if needs_state else None
+      if i == 0 and "env" not in skip:
+        row["env_sps"], row["env_compile_s"] = env_only(trainer, state, args.repeats, std)
+      if i == 0 and "rollout" not in skip:
+        row["rollout_sps"], row["rollout_compile_s"] = rollout_only(trainer, state, args.repeats)
       if methods:
         row["train_sps"], row["compile_s"] = training(trainer, state, args.repeats,
                                                       args.iterations)
       row["peak_mem_gb"] = _peak_memory_gb()
       rows.append(row)
       print(json.dumps(row), flush=True)
+      del trainer, state
 
   result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
             "jax": jax.__version__, "config": args.config, "overrides": overrides,
+            "actions": args.actions, "variants": dict(variants),
             "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
   if args.out:
     with open(args.out, "w") as f:
       json.dump(result, f, indent=1)
-  cols = ["num_envs", "method", "physics_sps", "env_sps", "rollout_sps", "train_sps",
+  cols = ["variant", "num_envs", "method", "physics_sps", "env_sps", "rollout_sps", "train_sps",
           "compile_s", "peak_mem_gb"]
   print("| " + " | ".join(cols) + " |")
   print("|" + "---|" * len(cols))
   for row in rows:
     print("| " + " | ".join(_fmt(row.get(c)) for c in cols) + " |")
   return 0
+
+
+def _assignments(items: Sequence[str], flag: str) -> dict[str, Any]:
+  return {k: sweep.parse_value(v) for k, v in (sweep.parse_assignment(s, flag) for s in items)}
+
+
+def _variant(text: str) -> tuple[str, dict[str, Any]]:
+  """'NAME KEY=VALUE ...' -> (NAME, overrides)."""
+  name, *items = text.split()
+  if "=" in name:
+    raise ValueError(f"--variant {text!r}: starts with a name, then KEY=VALUE items; "
+                     "e.g. --variant 'dt005 env.overrides.sim_dt=0.005'")
+  return name, _assignments(items, f"--variant {name}")
 
 
 def _fmt(v) -> str:

@@ -27,6 +27,7 @@ ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
 AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
 LR_SCHEDULES = ("adaptive", "fixed")
+COMPUTE_DTYPES = ("float32", "bfloat16")
 
 
 def default_config() -> ml_collections.ConfigDict:
@@ -49,6 +50,7 @@ def default_config() -> ml_collections.ConfigDict:
   c.num_devices = -1            # -1: all local devices (data parallel over envs)
   c.normalize_observations = False
   c.symmetric_critic = False    # critic sees the proprio state only
+  c.rollout_unroll = 1          # lax.scan unroll of the rollout (a speed lever)
 
   c.network = ml_collections.ConfigDict()
   c.network.policy_encoder = (512, 256, 128)
@@ -56,6 +58,7 @@ def default_config() -> ml_collections.ConfigDict:
   c.network.value_encoder = (512, 256, 128)
   c.network.value_head = (128,)
   c.network.init_std = 1.0
+  c.network.compute_dtype = "float32"  # 'bfloat16': matmuls in bf16, params stay f32
 
   c.ppo = ml_collections.ConfigDict()
   c.ppo.learning_rate = 1e-3
@@ -207,6 +210,8 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   for key in ("policy_encoder", "policy_head", "value_encoder", "value_head"):
     _sizes(c, f"network.{key}")
   _float(c, "network.init_std", low=0.0, low_open=True, what="a number > 0")
+  _choice(c, "network.compute_dtype", COMPUTE_DTYPES)
+  _int(c, "rollout_unroll", low=1)
 
   p = "ppo."
   _float(c, p + "learning_rate", low=0.0, low_open=True, what="a number > 0")

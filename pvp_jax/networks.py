@@ -25,14 +25,15 @@ class MLP(nn.Module):
 
   features: Sequence[int]
   activate_final: bool = False
+  dtype: Any = jnp.float32      # compute dtype; params are float32 either way
 
   @nn.compact
   def __call__(self, x):
     for i, size in enumerate(self.features):
-      x = nn.Dense(size, name=f"dense_{i}")(x)
+      x = nn.Dense(size, dtype=self.dtype, name=f"dense_{i}")(x)
       if i < len(self.features) - 1 or self.activate_final:
         x = nn.elu(x)
-    return x
+    return x.astype(jnp.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,15 +51,17 @@ class ActorCritic:
   value_encoder_sizes: tuple[int, ...] = (512, 256, 128)
   value_head_sizes: tuple[int, ...] = (128,)
   init_std: float = 1.0
+  compute_dtype: str = "float32"
 
   @property
   def modules(self) -> dict[str, MLP]:
+    dtype = jnp.dtype(self.compute_dtype)
     return {
-        "policy_encoder": MLP(self.policy_encoder_sizes),
+        "policy_encoder": MLP(self.policy_encoder_sizes, dtype=dtype),
         # ELU after the encoder output is not in the table: the head starts linear.
-        "policy_head": MLP(tuple(self.policy_head_sizes) + (self.action_dim,)),
-        "value_encoder": MLP(self.value_encoder_sizes),
-        "value_head": MLP(tuple(self.value_head_sizes) + (1,)),
+        "policy_head": MLP(tuple(self.policy_head_sizes) + (self.action_dim,), dtype=dtype),
+        "value_encoder": MLP(self.value_encoder_sizes, dtype=dtype),
+        "value_head": MLP(tuple(self.value_head_sizes) + (1,), dtype=dtype),
     }
 
   @property
@@ -101,4 +104,5 @@ def make_actor_critic(network_config, actor_dim: int, critic_dim: int,
       policy_head_sizes=tuple(network_config.policy_head),
       value_encoder_sizes=tuple(network_config.value_encoder),
       value_head_sizes=tuple(network_config.value_head),
-      init_std=float(network_config.init_std))
+      init_std=float(network_config.init_std),
+      compute_dtype=str(network_config.get("compute_dtype", "float32")))

@@ -6,7 +6,10 @@
 
 The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
 The workdir receives `config.json` (the resolved config), `run_info.json` (package
-version, git commit, devices), `metrics.jsonl`, TensorBoard events and `checkpoints/`.
+version, git commit, devices), `metrics.jsonl`, TensorBoard events, `checkpoints/` and
+`policy.msgpack`: the deterministic policy of seed 0 (actor + normaliser + config, a few
+MB at most; `pvp_jax.policy.load_policy`, `python -m pvp_jax.evaluate`), rewritten with
+every checkpoint and at the end.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import pvp_jax
 from pvp_jax import config as config_lib
 from pvp_jax.checkpoint import Checkpointer
 from pvp_jax.logger import Progress, RunLogger, git_commit, to_scalars
+from pvp_jax.policy import POLICY_FILE, save_policy
 
 CONFIG_FILE = "config.json"
 RUN_INFO_FILE = "run_info.json"
@@ -128,7 +132,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   try:
     while iteration < total:
       n = min(chunk, total - iteration)
-      state, metrics = trainer.run(state, n)
+      state, metrics = trainer.run(state, n, donate=True)
       metrics = jax.device_get(metrics)
       last = {k: float(np.nanmean(v[:, -1])) if np.isfinite(v[:, -1]).any() else float("nan")
               for k, v in metrics.items()}
@@ -143,10 +147,13 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
       if iteration % int(config.checkpoint.every) == 0 or iteration == total:
         checkpointer.save(iteration, state, {"iteration": iteration,
                                              "config": json.loads(config.to_json_best_effort())})
+        save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
   finally:
     bar.close()
     logger.close()
     checkpointer.close()
+  if not (workdir / POLICY_FILE).exists() or iteration == start:  # e.g. resumed when done
+    save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
   (workdir / DONE_FILE).write_text(f"{iteration}\n")
   return last
 

@@ -229,9 +229,12 @@ class Trainer:
     return jax.tree.map(constrain, tree)
 
   # ---- public run
-  def run(self, state: TrainState, num_iterations: int) -> tuple[TrainState, dict]:
+  def run(self, state: TrainState, num_iterations: int,
+          donate: bool = False) -> tuple[TrainState, dict]:
     """`num_iterations` train steps in one jitted call (compiled once per distinct
-    count). Returns (state, metrics) with metrics[key] of shape [num_seeds, n]:
+    count). With `donate` the input state's buffers are reused for the output (the
+    caller must not read `state` afterwards; saves a copy of the env state per call).
+    Returns (state, metrics) with metrics[key] of shape [num_seeds, n]:
       episode/return, episode/length, episode/count  (episodes finished this iteration;
         return and length are NaN when none finished), env/<metric> (per-step means of
         the env's metrics), reward/raw_mean, ppo/{policy_loss, value_loss, entropy, kl,
@@ -241,12 +244,14 @@ class Trainer:
     num_iterations = int(num_iterations)
     if num_iterations < 1:
       raise ValueError(f"Trainer.run: num_iterations got {num_iterations}; allowed: >= 1")
-    if num_iterations not in self._run_cache:
+    key = (num_iterations, bool(donate))
+    if key not in self._run_cache:
       shardings = self._state_shardings(state)
-      self._run_cache[num_iterations] = jax.jit(
+      self._run_cache[key] = jax.jit(
           functools.partial(self._run, num_iterations=num_iterations),
-          in_shardings=(shardings,), out_shardings=(shardings, None))
-    return self._run_cache[num_iterations](state)
+          in_shardings=(shardings,), out_shardings=(shardings, None),
+          donate_argnums=(0,) if donate else ())
+    return self._run_cache[key](state)
 
   def _run(self, state, num_iterations):
     state, metrics = jax.lax.scan(lambda s, _: self.train_step(s), state, None,
@@ -360,7 +365,8 @@ class Trainer:
         record["next_obs"] = final_obs
       return next_state, record
 
-    env_state, traj = jax.lax.scan(step, state.env_state, step_keys)
+    env_state, traj = jax.lax.scan(step, state.env_state, step_keys,
+                                   unroll=int(self.config.rollout_unroll))
     traj = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), traj)  # [S, T, N, ...]
     traj = self._constrain_envs(traj, axis=2)
     return learner, env_state, traj, self._seed_view(env_state.obs)

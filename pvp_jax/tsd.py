@@ -22,7 +22,7 @@ def student_network(teacher: ActorCritic, proprio_dim: int) -> ActorCritic:
                      policy_encoder_sizes=teacher.policy_encoder_sizes,
                      policy_head_sizes=teacher.policy_head_sizes,
                      value_encoder_sizes=(1,), value_head_sizes=(1,),
-                     init_std=teacher.init_std)
+                     init_std=teacher.init_std, compute_dtype=teacher.compute_dtype)
 
 
 def init_student(net: ActorCritic, rng: jax.Array) -> dict:

@@ -1,21 +1,49 @@
 #!/usr/bin/env bash
-# The GPU benchmark session of docs/benchmarks.md: Oli velocity (PPO and PPO+PvP) at 4096
-# envs with the default physics, the same with 2 substeps (sim_dt 0.005), and G1 at 8192
-# envs. Each step has its own time limit so that one slow compile does not lose the rest.
-# Usage (on the GPU machine, repository root): OUT=results bash scripts/bench_gpu.sh
+# GPU benchmark sessions behind docs/benchmarks.md, one plan per device call (each call
+# has a 10-minute limit). Every step has its own time limit so that one slow compile
+# does not lose the rest; results (JSON + logs) go to $OUT.
+#   OUT=results bash scripts/bench_gpu.sh levers     # Oli 4096: default vs fast, physics levers
+#   OUT=results bash scripts/bench_gpu.sh g1_peer    # G1 8192 + MuJoCo Playground peer
+#   OUT=results bash scripts/bench_gpu.sh methods    # Oli 4096 fast physics: every SRL method
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
+OLI=experiments/velocity.py
+G1=experiments/g1_velocity.py
+P=env.overrides.physics
+FAST="env.overrides.sim_dt=0.005 $P.iterations=4 $P.ls_iterations=8"
 bench() {  # name seconds args...
   local name=$1 limit=$2; shift 2
-  echo "=== $name"
+  echo "=== $name ($(date +%T))"
   timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 --out "$out/$name.json" "$@" \
     2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' | tee "$out/$name.log"
 }
-bench oli_4096 240 --config experiments/velocity.py --num-envs 4096 --methods none,pvp --skip env
-bench oli_4096_dt005 110 --config experiments/velocity.py --num-envs 4096 --methods pvp \
-  --skip physics,env,rollout --set env.overrides.sim_dt=0.005
-bench g1_8192 120 --config experiments/g1_velocity.py --num-envs 8192 --methods pvp \
-  --skip physics,env,rollout
-nvidia-smi --query-gpu=name,memory.total --format=csv > "$out/gpu.csv" 2>/dev/null || true
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
+case "${1:-levers}" in
+  levers)
+    bench oli_default_vs_fast 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none --skip env \
+      --variant "default" --variant "fast $FAST"
+    bench oli_physics_levers 220 --config $OLI --num-envs ${N_OLI:-4096} --methods '' --skip env,rollout \
+      --variant "it4 $P.iterations=4 $P.ls_iterations=8" \
+      --variant "dt005 env.overrides.sim_dt=0.005" \
+      --variant "fast_noself $FAST $P.self_collisions=False" \
+      --variant "fast_sparse $FAST $P.jacobian=sparse" \
+      --variant "fast_elliptic $FAST $P.cone=elliptic" \
+      --variant "fast_it2 env.overrides.sim_dt=0.005 $P.iterations=2 $P.ls_iterations=4"
+    bench oli_default_zero_actions 60 --config $OLI --num-envs ${N_OLI:-4096} --methods '' \
+      --skip env,rollout --actions zero
+    ;;
+  g1_peer)
+    bench g1_8192 200 --config $G1 --num-envs ${N_G1:-8192} --methods pvp --skip env \
+      --variant "default"
+    (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-4000000} BATCHES=8192 timeout 330 \
+       python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
+       | tail -40 | tee peer.log)
+    ;;
+  methods)
+    bench oli_fast_methods 560 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
+      --skip env,rollout,physics --variant "fast $FAST"
+    ;;
+  *) echo "unknown plan $1 (levers | g1_peer | methods)"; exit 2 ;;
+esac
