@@ -78,6 +78,30 @@ def test_resume_is_exact(two_iterations):
                                                                 m2["ppo/policy_loss"][0, 0]])
 
 
+def test_speed_options_keep_the_numbers(two_iterations):
+  """Donating the state and unrolling the rollout scan change speed, not results;
+  bfloat16 matmuls change the policy output by bf16 rounding only."""
+  trainer, s0, s2, metrics = two_iterations["none"]
+  copy = jax.tree.map(jnp.copy, s0)
+  s2_donated, m_donated = trainer.run(copy, 2, donate=True)
+  assert _leaves_equal(s2.learner, s2_donated.learner)
+  np.testing.assert_array_equal(metrics["ppo/policy_loss"], m_donated["ppo/policy_loss"])
+  cfg = trainer.config.copy_and_resolve_references()
+  cfg.rollout_unroll = 2
+  unrolled = make_trainer(cfg)
+  s2_unrolled, _ = unrolled.run(unrolled.init(), 2)
+  for a, b in zip(jax.tree.leaves(s2_unrolled.learner.params), jax.tree.leaves(s2.learner.params)):
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+  cfg.network.compute_dtype = "bfloat16"
+  bf16 = make_trainer(cfg)
+  obs = jax.random.normal(jax.random.PRNGKey(3), (64, trainer.net.actor_dim))
+  params = jax.tree.map(lambda x: x[0], s0.learner.params)
+  exact = trainer.net.policy_mean(params, obs)
+  approx = bf16.net.policy_mean(params, obs)
+  assert approx.dtype == jnp.float32
+  assert 0 < float(jnp.abs(approx - exact).max()) < 0.05 * float(jnp.abs(exact).max()) + 0.02
+
+
 def test_nonfinite_update_is_skipped_and_counted(two_iterations):
   trainer, s0, _, _ = two_iterations["none"]
   head = s0.learner.params["policy_head"]["params"]["dense_1"]
@@ -176,6 +200,8 @@ def test_two_devices_match_one_device():
     ("network.policy_encoder", (), r"'network.policy_encoder'"),
     ("algorithm", "sac", r"'algorithm' got 'sac'"),
     ("srl.simsiam.augmentations", ("random_masking", "blur"), r"augmentations"),
+    ("network.compute_dtype", "float16", r"'network.compute_dtype' got 'float16'.*bfloat16"),
+    ("rollout_unroll", 0, r"'rollout_unroll' got 0"),
 ])
 def test_validate_names_key_value_and_allowed(key, value, pattern):
   cfg = default_config()

@@ -66,6 +66,8 @@ def test_registry_has_the_three_tasks():
     (dict(termination=dict(max_tilt=4.0)), "termination.max_tilt"),
     (dict(privileged=dict(height_samples=True)), "privileged.height_samples"),
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
+    (dict(physics=dict(self_collisions="no")), "physics.self_collisions"),
+    (dict(physics=dict(iterations=0)), "physics.iterations"),
 ])
 def test_out_of_range_values_fail_naming_the_key(overrides, match):
   with pytest.raises(ValueError, match=match.replace(".", r"\.")):
@@ -457,6 +459,19 @@ def test_mjx_zero_action_rollout_matches_mujoco_c(oli):
   print(f"MJX vs MuJoCo C, max |qpos| difference over 0.5 s: {worst:.2e}")
   assert worst < 1e-3, worst
   assert abs(d.qpos[2] - s0.qpos[0, 2]) < 0.05     # it stood
+
+
+def test_physics_options_reach_the_model():
+  """The speed levers of docs/benchmarks.md end up in the MuJoCo model MJX is built from."""
+  fast = envs.make(OLI, sim_dt=0.005, physics=dict(iterations=4, ls_iterations=8,
+                                                   cone="elliptic", self_collisions=False))
+  m = fast.mj_model
+  assert fast.n_substeps == 2 and m.opt.timestep == 0.005
+  assert (m.opt.iterations, m.opt.ls_iterations) == (4, 8)
+  assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+  floor = m.geom("floor").id
+  assert m.npair == 2 and all(floor in pair for pair in zip(m.pair_geom1, m.pair_geom2))
+  assert envs.make(OLI).mj_model.npair == 7   # feet-floor + 5 leg self-collision pairs
 
 
 # ------------------------------------------------------------------ every task
