@@ -41,8 +41,15 @@ case "${1:-levers}" in
        python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
        | tail -40 | tee peer.log)
     ;;
-  methods)
-    bench oli_fast_methods 560 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
+  methods)  # a PPO+PvP policy on the fast physics (for the 1 kHz check), then every method
+    run=/tmp/oli_fast_pvp
+    echo "=== train $run ($(date +%T))"
+    timeout ${TRAIN_S:-200} python3 -m pvp_jax.train --config $OLI --workdir $run --no_progress \
+      --config.srl.method=pvp --config.log.tensorboard=False --config.log.every=10 \
+      --config.checkpoint.every=40 --config.checkpoint.keep=1 \
+      $(for kv in $FAST; do echo "--config.$kv"; done) 2>&1 | grep -v -i 'warp\|warnings.warn' | tail -5
+    mkdir -p "$out/oli_fast_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/oli_fast_pvp/"
+    bench oli_fast_methods 340 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
       --skip env,rollout,physics --variant "fast $FAST"
     ;;
   *) echo "unknown plan $1 (levers | g1_peer | methods)"; exit 2 ;;
