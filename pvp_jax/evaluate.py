@@ -11,7 +11,8 @@ physics run the same env logic (observations, rewards, commands, terminations, B
 episode + auto-reset wrappers) from the same reset keys, so the commands are identical;
 only `VelocityEnv.simulate`, the physics of one control step, differs:
 
-- mjx: the env as built from the policy's config plus `--set` (its own sim_dt, solver).
+- mjx: the env as built from the policy's config plus `--set` (its own sim_dt, solver;
+  for a pure-JAX task such as PointMass-Velocity, its own dynamics).
 - reference: `ReferenceVelocityEnv`, whose `simulate` hands the batch to MuJoCo C through
   `jax.pure_callback` (`mujoco.rollout`, multithreaded), on a copy of the env's MjModel
   with timestep `--reference-dt` and MuJoCo's default solver iterations (100 / 50).
@@ -80,6 +81,7 @@ KPI_UNITS = {"lin_vel_error": "m/s", "ang_vel_error": "rad/s", "falls_per_env_mi
              "mean_episode_length_s": "s", "mean_reward_per_step": "", "mean_abs_torque": "N m",
              "nonfinite_steps": "count"}
 DEFAULT_OUT = "evaluation.json"
+TRAJECTORY_FIELDS = ("qpos", "qvel", "ctrl")  # of the mjx.Data after each control step
 _EVAL_OFF = ("domain_randomization.enabled", "noise.enabled")  # eval-mode switches
 
 
@@ -125,7 +127,8 @@ class ReferenceStepper:
 
   def __init__(self, model: mujoco.MjModel, nstep: int, nthread: int | None = None):
     self.model, self.nstep = model, int(nstep)
-    self.nthread = max(1, nthread or len(os.sched_getaffinity(0)))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    self.nthread = max(1, nthread or cores or 1)
     self._datas = [mujoco.MjData(model) for _ in range(self.nthread)]
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
     self._template = np.empty(mujoco.mj_stateSize(model, spec))
@@ -184,7 +187,7 @@ class ReferenceVelocityEnv(VelocityEnv):
     check_reference(reference, float(config.ctrl_dt))
     super().__init__(config)
     self.reference = reference
-    self._stepper = ReferenceStepper(reference_model(self.mj_model, reference),
+    self.stepper = ReferenceStepper(reference_model(self.mj_model, reference),
                                      reference_steps(reference, float(config.ctrl_dt)),
                                      nthread)
 
@@ -192,7 +195,7 @@ class ReferenceVelocityEnv(VelocityEnv):
     args = [x[None] for x in (data.qpos, data.qvel, data.act, data.time, data.ctrl,
                               data.qacc_warmstart)]
     shapes = tuple(jax.ShapeDtypeStruct(x.shape, x.dtype) for x in args[:4])
-    qpos, qvel, act, time_ = jax.pure_callback(self._stepper, shapes, *args,
+    qpos, qvel, act, time_ = jax.pure_callback(self.stepper, shapes, *args,
                                                vmap_method="broadcast_all")
     data = data.replace(qpos=qpos[0], qvel=qvel[0], act=act[0], time=time_[0])
     data = mjx.forward(self.sys, data)
@@ -282,11 +285,11 @@ def physics_info(env, kind: str) -> dict[str, Any]:
   """The physics settings actually used, read from the models."""
   ctrl_dt = ctrl_dt_of(env)
   if kind == "reference":
-    m = env._stepper.model  # noqa: SLF001 - the env's own reference model
+    m = env.stepper.model
     return {"engine": f"MuJoCo C {mujoco.__version__} (mujoco.rollout)", "dt": m.opt.timestep,
-            "steps_per_control": env._stepper.nstep, "iterations": int(m.opt.iterations),
+            "steps_per_control": env.stepper.nstep, "iterations": int(m.opt.iterations),
             "ls_iterations": int(m.opt.ls_iterations),
-            "cone": mujoco.mjtCone(m.opt.cone).name, "ctrl_dt": ctrl_dt}
+            "cone": _cone_name(m), "ctrl_dt": ctrl_dt}
   m = getattr(env, "mj_model", None)
   if m is None:
     return {"engine": f"{type(env).__name__} ({getattr(env, 'backend', 'jax')})",
@@ -294,7 +297,11 @@ def physics_info(env, kind: str) -> dict[str, Any]:
   return {"engine": f"MJX {getattr(env.config.physics, 'impl', 'jax')}", "dt": m.opt.timestep,
           "steps_per_control": int(getattr(env, "n_substeps", round(ctrl_dt / m.opt.timestep))),
           "iterations": int(m.opt.iterations), "ls_iterations": int(m.opt.ls_iterations),
-          "cone": mujoco.mjtCone(m.opt.cone).name, "ctrl_dt": ctrl_dt}
+          "cone": _cone_name(m), "ctrl_dt": ctrl_dt}
+
+
+def _cone_name(m: mujoco.MjModel) -> str:
+  return mujoco.mjtCone(m.opt.cone).name.removeprefix("mjCONE_").lower()
 
 
 # ----------------------------------------------------------------------- rollout
@@ -314,7 +321,7 @@ def rollout(wrapped_env, act, num_steps: int, state, record_qpos: bool = False) 
     if force is not None:
       rec["abs_torque"] = jnp.abs(force).mean(axis=-1)
     if record_qpos:
-      rec["qpos"] = nxt.pipeline_state.qpos
+      rec.update({k: getattr(nxt.pipeline_state, k) for k in TRAJECTORY_FIELDS})
     return nxt, rec
 
   _, records = jax.lax.scan(step, state, None, length=num_steps)
@@ -342,7 +349,8 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
     alive = ~done
     torque = float((np.asarray(records["abs_torque"]) * alive).sum() / max(alive.sum(), 1))
   return {
-      "lin_vel_error": mean("kpi/lin_vel_error"),
+      "lin_vel_error": mean("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
+                            else "kpi/vel_error"),  # PointMass's name of the same error
       "ang_vel_error": mean("kpi/ang_vel_error"),
       "falls_per_env_minute": float(falls.sum() / minutes),
       "mean_episode_length_s": float(num_envs * num_steps * ctrl_dt / episodes),
@@ -379,7 +387,8 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
              tolerances: dict[str, tuple[float, float]] | None = None,
              record_qpos: bool = False, progress: bool = True) -> dict[str, Any]:
   """Runs the policy in the requested physics; returns the JSON-able result (plus
-  'trajectories' {physics: {'qpos', 'done'}} numpy arrays with `record_qpos`)."""
+  'trajectories' {physics: {'qpos', 'qvel', 'ctrl', 'done'}} numpy arrays [T, N, ...]
+  with `record_qpos`)."""
   import envs  # noqa: PLC0415
   from pvp_jax.policy import load_policy, read_policy_file, stored_config  # noqa: PLC0415
   from pvp_jax.training import wrap_env  # noqa: PLC0415
@@ -400,7 +409,8 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
   sizes = env.observation_size
   if int(np.prod(sizes["state"])) != int(payload["proprio_dim"]) or (
       int(env.action_size) != int(payload["action_dim"])):
-    raise ValueError(f"--set {sets}: the evaluation env has proprio dim "
+    given = " ".join(f"--set {k}={v!r}" for k, v in sets.items()) or "no --set"
+    raise ValueError(f"the evaluation env ({given}) has proprio dim "
                      f"{int(np.prod(sizes['state']))} and {env.action_size} actions; the "
                      f"policy {policy_path} takes {payload['proprio_dim']} and gives "
                      f"{payload['action_dim']}")
@@ -445,8 +455,7 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)
     result["timing_s"][kind] = {"compile": t1 - t0, "run": t2 - t1}
     if record_qpos:
-      trajectories[kind] = {"qpos": np.asarray(records["qpos"]),
-                            "done": np.asarray(records["done"])}
+      trajectories[kind] = {k: np.asarray(records[k]) for k in TRAJECTORY_FIELDS + ("done",)}
   if physics == "both":
     result["comparison"] = compare(result["kpis"]["mjx"], result["kpis"]["reference"],
                                    tolerances)
@@ -486,18 +495,18 @@ def format_table(result: dict[str, Any]) -> str:
     extra = ", ".join(f"{k} {v}" for k, v in info.items() if k != "engine")
     lines.append(f"  {kind}: {info['engine']}; {extra}")
   kinds = list(result["kpis"])
-  header = f"{'KPI':<30}" + "".join(f"{k:>12}" for k in kinds)
+  header = f"{'KPI':<30}" + "".join(f" {k:>11}" for k in kinds)
   if "comparison" in result:
-    header += f"{'diff':>10}{'rel':>9}{'tolerance':>14}  verdict"
+    header += f" {'diff':>10} {'rel':>8} {'tolerance':>12}  verdict"
   lines.append(header)
   for key in DEFAULT_TOLERANCES:
     name = f"{key} ({KPI_UNITS[key]})" if KPI_UNITS[key] else key
-    row = f"{name:<30}" + "".join(f"{_fmt(result['kpis'][k].get(key)):>12}" for k in kinds)
+    row = f"{name:<30}" + "".join(f" {_fmt(result['kpis'][k].get(key)):>11}" for k in kinds)
     if "comparison" in result:
       c = result["comparison"][key]
       tol = f"{c['tol_abs']:g} | {100 * c['tol_rel']:g}%"
-      row += (f"{_fmt(c['diff'], signed=True):>10}{_fmt(c['rel_diff'], percent=True):>9}"
-              f"{tol:>14}  {c['verdict']}")
+      row += (f" {_fmt(c['diff'], signed=True):>10} {_fmt(c['rel_diff'], percent=True):>8}"
+              f" {tol:>12}  {c['verdict']}")
     lines.append(row)
   if "verdict" in result:
     lines.append(f"verdict: {result['verdict']}")
@@ -550,8 +559,10 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--num-envs", type=int, default=32)
   p.add_argument("--seconds", type=float, default=10.0, help="simulated time per env")
   p.add_argument("--set", action="append", default=[], metavar="env.overrides.KEY=VALUE",
-                 help="task config override for the evaluation (both physics), e.g. "
-                      "env.overrides.sim_dt=0.005; repeatable")
+                 help="task config override for the evaluation, e.g. "
+                      "env.overrides.sim_dt=0.005; repeatable. Applies to both physics (the "
+                      "reference copies the env's model, then sets its own timestep and "
+                      "iterations), or env.episode_length=STEPS (the time-out)")
   p.add_argument("--reference-dt", type=float, default=ReferencePhysics.dt)
   p.add_argument("--reference-iterations", type=int, default=ReferencePhysics.iterations)
   p.add_argument("--reference-ls-iterations", type=int,
@@ -566,8 +577,9 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--out", type=pathlib.Path, default=None,
                  help=f"JSON result (default: {DEFAULT_OUT} beside the policy file)")
   p.add_argument("--trajectories", type=pathlib.Path, default=None,
-                 help="also write qpos [T, N, nq] and done [T, N] per physics to this .npz "
-                      "(an env reset after done shows its reset pose)")
+                 help="also write <field>_<physics> arrays [T, N, ...] to this .npz: qpos, "
+                      "qvel after each control step, the ctrl held during it, done (an env "
+                      "that is done shows its reset state)")
   p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
   return p
 
@@ -593,8 +605,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.physics != "mjx" and args.keep_randomization:
       raise ValueError(f"--keep-randomization with --physics {args.physics}: the MuJoCo C "
                        "reference runs the nominal model; allowed with --physics mjx only")
-    if args.physics != "mjx" and not (args.reference_dt > 0):
-      raise ValueError(f"--reference-dt got {args.reference_dt}; allowed: a number > 0")
     result = evaluate(args.policy, args.physics, args.num_envs, args.seconds, sets, reference,
                       args.keep_randomization, args.keep_noise, args.seed, tolerances,
                       record_qpos=args.trajectories is not None)
