@@ -41,14 +41,15 @@ case "${1:-levers}" in
        python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
        | tail -40 | tee peer.log)
     ;;
-  fast_g1_peer)  # the targets in one call, most needed first: G1 and the peer, then Oli fast
+  fast_g1_peer)  # the targets in one call: Oli fast physics, G1, then the peer (its
+    # physics-only numbers come first, its training number last)
+    bench oli_fast 170 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
+      --skip env,rollout --variant "fast $FAST"
     bench g1_8192 130 --config $G1 --num-envs ${N_G1:-8192} --methods pvp --skip env,rollout \
       --variant "default"
     (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-3000000} BATCHES=8192 timeout 270 \
        python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
-       | tail -40 > peer.log)
-    bench oli_fast 170 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
-      --skip env,rollout --variant "fast $FAST"
+       | tee peer.log | tail -3)
     ;;
   methods)  # a PPO+PvP policy on the fast physics (for the 1 kHz check), then every method
     run=/tmp/oli_fast_pvp
