@@ -31,20 +31,17 @@ def leaf_manifest(tree: Any) -> list[list[Any]]:
       getattr(leaf, "dtype", np.asarray(leaf).dtype)))] for path, leaf in leaves]
 
 
-def _manifest_mismatch(saved: list, expected: list) -> str | None:
-  saved_map = {p: (s, d) for p, s, d in saved}
-  expected_map = {p: (s, d) for p, s, d in expected}
-  problems = []
-  for path in expected_map.keys() - saved_map.keys():
-    problems.append(f"{path}: missing in checkpoint")
-  for path in saved_map.keys() - expected_map.keys():
-    problems.append(f"{path}: in checkpoint but not in the current state")
-  for path in expected_map.keys() & saved_map.keys():
-    if tuple(saved_map[path][0]) != tuple(expected_map[path][0]) or \
-        saved_map[path][1] != expected_map[path][1]:
-      problems.append(f"{path}: checkpoint has shape {saved_map[path][0]} "
-                      f"{saved_map[path][1]}, current config needs "
-                      f"{expected_map[path][0]} {expected_map[path][1]}")
+def manifest_mismatch(saved: list, expected: list, saved_name: str = "checkpoint",
+                      expected_name: str = "current config") -> str | None:
+  """First differences between two `leaf_manifest`s, as one line (None if equal)."""
+  saved_map = {p: (tuple(s), d) for p, s, d in saved}
+  expected_map = {p: (tuple(s), d) for p, s, d in expected}
+  problems = [f"{p}: missing in {saved_name}" for p in expected_map.keys() - saved_map.keys()]
+  problems += [f"{p}: in {saved_name} but not in {expected_name}"
+               for p in saved_map.keys() - expected_map.keys()]
+  problems += [f"{p}: {saved_name} has shape {list(saved_map[p][0])} {saved_map[p][1]}, "
+               f"{expected_name} needs {list(expected_map[p][0])} {expected_map[p][1]}"
+               for p in expected_map.keys() & saved_map.keys() if saved_map[p] != expected_map[p]]
   if not problems:
     return None
   problems.sort()
@@ -94,7 +91,7 @@ class Checkpointer:
     except Exception as e:  # noqa: BLE001 - orbax raises many types for broken files
       raise CheckpointError(f"checkpoint {self.directory / str(step)} is unreadable "
                             f"(truncated or corrupted): {type(e).__name__}: {e}") from e
-    mismatch = _manifest_mismatch(meta.get("manifest", []), leaf_manifest(like))
+    mismatch = manifest_mismatch(meta.get("manifest", []), leaf_manifest(like))
     if mismatch:
       raise CheckpointError(f"checkpoint {self.directory / str(step)} does not fit the "
                             f"current configuration: {mismatch}")

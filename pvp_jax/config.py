@@ -377,9 +377,20 @@ def _tuples(value: Any) -> Any:
   return value
 
 
+def _merge(base: dict, stored: dict) -> dict:
+  out = dict(base)
+  for key, value in stored.items():
+    out[key] = (_merge(base[key], value) if isinstance(value, dict)
+                and isinstance(base.get(key), dict) else value)
+  return out
+
+
 def from_json(text: str) -> ml_collections.ConfigDict:
-  """The ConfigDict a run saved as config.json (lists back to tuples)."""
-  return ml_collections.ConfigDict(_tuples(json.loads(text)))
+  """The ConfigDict a run saved as config.json or in a policy file (lists back to
+  tuples); keys added to pvp_jax after it was written take their defaults, so older runs
+  resume and older policies load."""
+  defaults = json.loads(default_config().to_json_best_effort())
+  return ml_collections.ConfigDict(_tuples(_merge(defaults, json.loads(text))))
 
 
 def tiny_config(method: str = "none", num_envs: int = 8, num_steps: int = 8,

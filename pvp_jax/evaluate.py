@@ -14,8 +14,10 @@ only `VelocityEnv.simulate`, the physics of one control step, differs:
 - mjx: the env as built from the policy's config plus `--set` (its own sim_dt, solver;
   for a pure-JAX task such as PointMass-Velocity, its own dynamics).
 - reference: `ReferenceVelocityEnv`, whose `simulate` hands the batch to MuJoCo C through
-  `jax.pure_callback` (`mujoco.rollout`, multithreaded), on a copy of the env's MjModel
-  with timestep `--reference-dt` and MuJoCo's default solver iterations (100 / 50).
+  `jax.pure_callback` (`mujoco.rollout`, multithreaded), on the task's nominal model (its
+  default `physics` section: all contact pairs, the default cone; `--set` physics levers
+  apply to the MJX side only) with timestep `--reference-dt` and MuJoCo's default solver
+  iterations (100 / 50).
 
 Evaluation mode: domain randomisation (incl. pushes) and observation noise are off
 unless `--keep-randomization` / `--keep-noise` (the reference takes the nominal model
@@ -98,8 +100,7 @@ class ReferencePhysics:
 
 
 def reference_model(mj_model: mujoco.MjModel, physics: ReferencePhysics) -> mujoco.MjModel:
-  """A copy of the env's MjModel (same geometry, cone, contacts) at the reference dt and
-  solver iterations."""
+  """A copy of the (nominal) env's MjModel at the reference dt and solver iterations."""
   model = copy.deepcopy(mj_model)
   model.opt.timestep = physics.dt
   model.opt.iterations = physics.iterations
@@ -200,6 +201,17 @@ class ReferenceVelocityEnv(VelocityEnv):
     data = data.replace(qpos=qpos[0], qvel=qvel[0], act=act[0], time=time_[0])
     data = mjx.forward(self.sys, data)
     return data.replace(qacc_warmstart=data.qacc)
+
+
+def nominal_physics(eval_cfg: ml_collections.ConfigDict,
+                    task_defaults: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+  """The evaluation task config with the task's default `physics` section: the reference
+  keeps the nominal contact pairs and cone, so a structural lever (feet-only contacts,
+  elliptic cone) on the MJX side is checked against the nominal model, not copied into
+  it. sim_dt stays (the reference sets its own timestep and iterations)."""
+  cfg = ml_collections.ConfigDict(eval_cfg.to_dict())
+  cfg.physics = ml_collections.ConfigDict(task_defaults.physics.to_dict())
+  return cfg
 
 
 def reference_steps(reference: ReferencePhysics, ctrl_dt: float) -> int:
@@ -423,7 +435,8 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
   episode_length = episode_length_of(config, env, sets)
   envs_by_kind = {"mjx": env}
   if "reference" in kinds:
-    envs_by_kind["reference"] = ReferenceVelocityEnv(env.config, reference)
+    envs_by_kind["reference"] = ReferenceVelocityEnv(
+        nominal_physics(env.config, envs.default_config(config.env.name)), reference)
 
   keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
   wrapped = {k: wrap_env(e, episode_length, num_envs, seed) for k, e in envs_by_kind.items()}
@@ -560,9 +573,10 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--seconds", type=float, default=10.0, help="simulated time per env")
   p.add_argument("--set", action="append", default=[], metavar="env.overrides.KEY=VALUE",
                  help="task config override for the evaluation, e.g. "
-                      "env.overrides.sim_dt=0.005; repeatable. Applies to both physics (the "
-                      "reference copies the env's model, then sets its own timestep and "
-                      "iterations), or env.episode_length=STEPS (the time-out)")
+                      "env.overrides.sim_dt=0.005; repeatable. physics.* and sim_dt act on "
+                      "the MJX side (the reference runs the nominal physics at its own "
+                      "timestep and iterations), other task keys on both; or "
+                      "env.episode_length=STEPS (the time-out)")
   p.add_argument("--reference-dt", type=float, default=ReferencePhysics.dt)
   p.add_argument("--reference-iterations", type=int, default=ReferencePhysics.iterations)
   p.add_argument("--reference-ls-iterations", type=int,

@@ -15,7 +15,6 @@ network is refused, naming the file and the leaves that differ.
 
 from __future__ import annotations
 
-import json
 import os
 import pathlib
 from typing import Any, Callable, NamedTuple
@@ -28,7 +27,7 @@ from flax import serialization
 
 import pvp_jax
 from pvp_jax import config as config_lib
-from pvp_jax.checkpoint import leaf_manifest
+from pvp_jax.checkpoint import leaf_manifest, manifest_mismatch
 
 POLICY_FILE = "policy.msgpack"
 FORMAT = "pvp_jax.policy"
@@ -116,40 +115,13 @@ def read_policy_file(path: str | os.PathLike) -> dict:
   return payload
 
 
-def _merge(base: dict, stored: dict) -> dict:
-  out = dict(base)
-  for key, value in stored.items():
-    out[key] = (_merge(base[key], value) if isinstance(value, dict)
-                and isinstance(base.get(key), dict) else value)
-  return out
-
-
 def stored_config(payload: dict, path: str | os.PathLike = "") -> ml_collections.ConfigDict:
   """The training config of a policy file; keys added to pvp_jax after the file was
   written take their defaults, so older files stay readable."""
   try:
-    stored = json.loads(payload["config_json"])
+    return config_lib.from_json(payload["config_json"])
   except (TypeError, ValueError) as e:
     raise PolicyError(f"policy file {path}: stored config is not valid JSON: {e}") from e
-  defaults = json.loads(config_lib.default_config().to_json_best_effort())
-  return config_lib.from_json(json.dumps(_merge(defaults, stored)))
-
-
-def _mismatch(saved: list, expected: list) -> str | None:
-  """First differences between two `leaf_manifest`s, as one line."""
-  saved_map = {p: (tuple(s), d) for p, s, d in saved}
-  expected_map = {p: (tuple(s), d) for p, s, d in expected}
-  problems = [f"{p}: missing in the file" for p in expected_map.keys() - saved_map.keys()]
-  problems += [f"{p}: in the file but not in the network"
-               for p in saved_map.keys() - expected_map.keys()]
-  problems += [f"{p}: file has {saved_map[p][0]} {saved_map[p][1]}, network needs "
-               f"{expected_map[p][0]} {expected_map[p][1]}"
-               for p in expected_map.keys() & saved_map.keys() if saved_map[p] != expected_map[p]]
-  if not problems:
-    return None
-  problems.sort()
-  more = f" (and {len(problems) - 5} more)" if len(problems) > 5 else ""
-  return "; ".join(problems[:5]) + more
 
 
 def load_policy(path: str | os.PathLike, env=None) -> Policy:
@@ -170,7 +142,8 @@ def load_policy(path: str | os.PathLike, env=None) -> Policy:
     raise PolicyError(f"policy file {path} does not fit the network its config builds "
                       f"(env {config.env.name!r}): {'; '.join(differ)}")
   params = payload["params"]
-  mismatch = _mismatch(leaf_manifest(params), leaf_manifest(param_spec(trainer)))
+  mismatch = manifest_mismatch(leaf_manifest(params), leaf_manifest(param_spec(trainer)),
+                               "file", "network")
   if mismatch:
     raise PolicyError(f"policy file {path}: parameters do not fit the network its config "
                       f"builds: {mismatch}")

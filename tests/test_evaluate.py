@@ -14,7 +14,6 @@ import subprocess
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import serialization
@@ -89,7 +88,7 @@ def test_bad_policy_files_fail_naming_the_file_and_the_difference(pointmass_poli
   wrong = tmp_path / "wrong_shape.msgpack"
   wrong.write_bytes(serialization.msgpack_serialize(payload))
   with pytest.raises(policy.PolicyError, match=r"wrong_shape.msgpack: parameters do not fit"
-                     r".*dense_0.*kernel.*file has \(32, 5\).*needs \(32, 32\)"):
+                     r".*dense_0.*kernel.*file has shape \[32, 5\].*needs \[32, 32\]"):
     policy.load_policy(wrong)
   payload = policy.read_policy_file(path)
   payload["proprio_dim"] = 7
@@ -225,6 +224,27 @@ def test_reference_env_refuses_randomization():
   config.domain_randomization.enabled = False
   with pytest.raises(ValueError, match="--reference-dt got 0.003; allowed: ctrl_dt=0.01"):
     evaluate.ReferenceVelocityEnv(config, evaluate.ReferencePhysics(dt=0.003))
+
+
+def test_reference_runs_the_nominal_physics_whatever_the_mjx_side_sets():
+  name = "LimX-Oli-31dof-Velocity"
+  lever = envs.default_config(name)
+  lever.sim_dt, lever.physics.self_collisions, lever.physics.cone = 0.005, False, "elliptic"
+  nominal = evaluate.nominal_physics(lever, envs.default_config(name))
+  assert nominal.physics.self_collisions and nominal.physics.cone == "pyramidal"
+  assert nominal.sim_dt == 0.005          # the reference sets its own timestep
+  assert not lever.physics.self_collisions
+
+
+def test_saved_configs_without_newer_keys_take_the_defaults():
+  """Runs and policies written before a key existed still resume / load."""
+  from pvp_jax import config as config_lib
+  saved = json.loads(config_lib.default_config().to_json_best_effort())
+  del saved["rollout_unroll"], saved["network"]["compute_dtype"]
+  saved["num_envs"] = 7
+  restored = config_lib.from_json(json.dumps(saved))
+  assert restored.rollout_unroll == 1 and restored.network.compute_dtype == "float32"
+  assert restored.num_envs == 7 and isinstance(restored.network.policy_encoder, tuple)
 
 
 def test_kpis_and_verdicts_on_hand_made_records():
