@@ -9,7 +9,7 @@ observation or reward), env-only (the wrapped env step: physics, observations, r
 domain randomisation, resets), rollout-only (policy inference + env steps, the
 training rollout without the update), and full training (rollout + GAE + PPO/SRL
 update) per SRL method; the compile time of every row (first call minus a timed one)
-and peak device memory. Physics-only and env-only apply Gaussian actions of the initial policy's
+and the process's peak device memory so far. Physics-only and env-only apply Gaussian actions of the initial policy's
 std (`--actions random`, the default): MJX's solver stops early once every env has
 converged, so zero actions on a resting robot (`--actions zero`) flatter the physics.
 Every number is the median of `--repeats` timed calls after two warm-up calls.
@@ -160,6 +160,10 @@ def main(argv: Sequence[str] | None = None) -> int:
   from pvp_jax.training import make_trainer  # noqa: PLC0415
 
   rows = []
+  result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
+            "jax": jax.__version__, "config": args.config, "overrides": overrides,
+            "actions": args.actions, "variants": dict(variants),
+            "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
   for (name, extra), num_envs in itertools.product(variants, env_counts):
     base = {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1}
     for i, method in enumerate(methods or ["none"]):
@@ -184,15 +188,11 @@ def main(argv: Sequence[str] | None = None) -> int:
       row["peak_mem_gb"] = _peak_memory_gb()
       rows.append(row)
       print(json.dumps(row), flush=True)
+      if args.out:  # after every row: a run stopped by a time limit keeps what it measured
+        with open(args.out, "w") as f:
+          json.dump(result, f, indent=1)
       del trainer, state
 
-  result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
-            "jax": jax.__version__, "config": args.config, "overrides": overrides,
-            "actions": args.actions, "variants": dict(variants),
-            "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(result, f, indent=1)
   cols = ["variant", "num_envs", "method", "physics_sps", "env_sps", "rollout_sps", "train_sps",
           "compile_s", "peak_mem_gb"]
   print("| " + " | ".join(cols) + " |")
