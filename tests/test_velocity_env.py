@@ -66,7 +66,6 @@ def test_registry_has_the_three_tasks():
     (dict(termination=dict(max_tilt=4.0)), "termination.max_tilt"),
     (dict(privileged=dict(height_samples=True)), "privileged.height_samples"),
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
-    (dict(physics=dict(self_collisions="no")), "physics.self_collisions"),
     (dict(physics=dict(iterations=0)), "physics.iterations"),
 ])
 def test_out_of_range_values_fail_naming_the_key(overrides, match):
@@ -472,6 +471,8 @@ def test_physics_options_reach_the_model():
   floor = m.geom("floor").id
   assert m.npair == 2 and all(floor in pair for pair in zip(m.pair_geom1, m.pair_geom2))
   assert envs.make(OLI).mj_model.npair == 7   # feet-floor + 5 leg self-collision pairs
+  with pytest.raises(TypeError, match=r"physics\.self_collisions' got 'no'"):
+    envs.make(OLI, physics=dict(self_collisions="no"))
 
 
 # ------------------------------------------------------------------ every task
