@@ -105,4 +105,4 @@ def make_actor_critic(network_config, actor_dim: int, critic_dim: int,
       value_encoder_sizes=tuple(network_config.value_encoder),
       value_head_sizes=tuple(network_config.value_head),
       init_std=float(network_config.init_std),
-      compute_dtype=str(network_config.get("compute_dtype", "float32")))
+      compute_dtype=str(network_config.compute_dtype))
