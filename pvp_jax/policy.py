@@ -54,11 +54,6 @@ class Policy(NamedTuple):
   metadata: dict
 
 
-def pvp_slot_size(trainer) -> int:
-  """Zeros appended to the proprio input of the actor (PvP on the policy encoder)."""
-  return len(trainer.pvp_indices) if trainer.pvp_policy_slot else 0
-
-
 def param_spec(trainer) -> Any:
   """Shapes and dtypes of `trainer.deploy_params` (traced, nothing runs or compiles)."""
   return jax.eval_shape(lambda: trainer.deploy_params(trainer.init(), 0))
@@ -75,7 +70,7 @@ def write_policy(path: str | os.PathLike, trainer, deploy_params: Any,
       "env_name": str(trainer.config.env.name), "algorithm": str(trainer.config.algorithm),
       "config_json": trainer.config.to_json_best_effort(),
       "proprio_dim": int(trainer.proprio_dim), "action_dim": int(trainer.env.action_size),
-      "pvp_slot": pvp_slot_size(trainer), "seed": int(seed),
+      "pvp_slot": trainer.pvp_slot_size, "seed": int(seed),
       "params": jax.tree.map(np.asarray, jax.device_get(deploy_params)),
   }
   path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,7 +130,7 @@ def load_policy(path: str | os.PathLike, env=None) -> Policy:
   config = stored_config(payload, path)
   trainer = make_trainer(config, env=env)
   built = {"proprio_dim": int(trainer.proprio_dim), "action_dim": int(trainer.env.action_size),
-           "pvp_slot": pvp_slot_size(trainer)}
+           "pvp_slot": trainer.pvp_slot_size}
   differ = [f"{k}: file {payload[k]}, network {v}" for k, v in built.items()
             if int(payload[k]) != v]
   if differ:

@@ -152,7 +152,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
     bar.close()
     logger.close()
     checkpointer.close()
-  if not (workdir / POLICY_FILE).exists() or iteration == start:  # e.g. resumed when done
+  if iteration == start:  # no iteration ran (e.g. resumed when done): no policy written yet
     save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
   (workdir / DONE_FILE).write_text(f"{iteration}\n")
   return last

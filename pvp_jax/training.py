@@ -143,6 +143,11 @@ class Trainer:
         self.config.srl.target_encoder == "policy")
 
   @property
+  def pvp_slot_size(self) -> int:
+    """Zeros appended to the proprio input of the actor (PvP on the policy encoder)."""
+    return len(self.pvp_indices) if self.pvp_policy_slot else 0
+
+  @property
   def encoder_key(self) -> str:
     return "policy_encoder" if self.config.srl.target_encoder == "policy" else "value_encoder"
 
@@ -575,7 +580,7 @@ class Trainer:
     """Deterministic policy: raw proprio obs [..., n] -> mean action [..., A]. With PvP
     the privileged slot of the actor input is zero-filled, as in training rollouts."""
     net = self.student_net if self.is_tsd else self.net
-    slot = len(self.pvp_indices) if self.pvp_policy_slot else 0
+    slot = self.pvp_slot_size
 
     def act(proprio):
       x = proprio

@@ -3,7 +3,7 @@
 # has a 10-minute limit). Every step has its own time limit so that one slow compile
 # does not lose the rest; results (JSON + logs) go to $OUT.
 #   OUT=results bash scripts/bench_gpu.sh levers     # Oli 4096: default vs fast, physics levers
-#   OUT=results bash scripts/bench_gpu.sh g1_peer    # G1 8192 + MuJoCo Playground peer
+#   OUT=results bash scripts/bench_gpu.sh fast_g1_peer  # Oli fast PPO(+PvP), G1 8192, the peer
 #   OUT=results bash scripts/bench_gpu.sh methods    # Oli 4096 fast physics: every SRL method
 set -u
 out=${OUT:-bench_results}
@@ -34,13 +34,6 @@ case "${1:-levers}" in
     bench oli_default_zero_actions 60 --config $OLI --num-envs ${N_OLI:-4096} --methods '' \
       --skip env,rollout --actions zero
     ;;
-  g1_peer)
-    bench g1_8192 200 --config $G1 --num-envs ${N_G1:-8192} --methods pvp --skip env \
-      --variant "default"
-    (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-4000000} BATCHES=8192 timeout 330 \
-       python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
-       | tail -40 | tee peer.log)
-    ;;
   fast_g1_peer)  # the targets in one call: Oli fast physics, G1, then the peer (its
     # physics-only numbers come first, its training number last)
     bench oli_fast 170 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
@@ -62,5 +55,5 @@ case "${1:-levers}" in
     bench oli_fast_methods 340 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
       --skip env,rollout,physics --variant "fast $FAST"
     ;;
-  *) echo "unknown plan $1 (levers | g1_peer | methods)"; exit 2 ;;
+  *) echo "unknown plan $1 (levers | fast_g1_peer | methods)"; exit 2 ;;
 esac
