@@ -1,17 +1,20 @@
-"""Throughput benchmark: physics-only, env-only, rollout-only and full-training env steps/s.
+"""Throughput benchmark: physics-only, env-only, rollout-only, update-only and
+full-training env steps/s.
 
     python -m pvp_jax.bench --config experiments/velocity.py --num-envs 1024,4096,16384 \\
-        --methods none,pvp,simsiam,spr,vae [--set env.overrides.sim_dt=0.005] \\
+        --methods none,pvp,simsiam,spr,vae [--set env.overrides.sim_dt=0.002] \\
         [--out bench.json]
 
 For every env count: physics-only (the vmapped MJX substeps of one control step, no
 observation or reward), env-only (the wrapped env step: physics, observations, rewards,
 domain randomisation, resets), rollout-only (policy inference + env steps, the
-training rollout without the update), and full training (rollout + GAE + PPO/SRL
-update) per SRL method; the compile time of every row (first call minus a timed one)
-and the process's peak device memory so far. Physics-only and env-only apply Gaussian actions of the initial policy's
-std (`--actions random`, the default): MJX's solver stops early once every env has
-converged, so zero actions on a resting robot (`--actions zero`) flatter the physics.
+training rollout without the update); per SRL method, update-only (GAE + PPO/SRL
+epochs on a synthetic rollout of the real shapes: the learner alone) and full training
+(rollout + update); the compile time of every row (first call minus a timed one) and
+the process's peak device memory so far. Physics-only and env-only apply Gaussian
+actions of the initial policy's std (`--actions random`, the default): MJX's solver
+stops early once every env has converged, so zero actions on a resting robot
+(`--actions zero`) flatter the physics.
 Every number is the median of `--repeats` timed calls after two warm-up calls.
 """
 
@@ -121,6 +124,30 @@ def rollout_only(trainer, state, repeats: int) -> tuple[float, float]:
   return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median, compile_s
 
 
+def update_only(trainer, state, repeats: int) -> tuple[float, float]:
+  """(env steps/s learned from, compile s) of the update alone (GAE, epochs x minibatches,
+  the SRL loss) on a synthetic rollout of the real shapes: the learner's cost without the
+  env, so the methods compare on it directly and no env program is compiled."""
+  shapes = jax.eval_shape(trainer.rollout, state)[2:]
+  keys = iter(jax.random.split(jax.random.PRNGKey(2), len(jax.tree.leaves(shapes))))
+
+  def synthetic(path, leaf):
+    key = next(keys)
+    names = {getattr(p, "key", None) for p in path}
+    if not jnp.issubdtype(leaf.dtype, jnp.floating) or names & {"done", "truncation"}:
+      return jnp.zeros(leaf.shape, leaf.dtype)
+    return jax.random.normal(key, leaf.shape, leaf.dtype)
+  traj, last_obs = jax.tree_util.tree_map_with_path(synthetic, shapes)
+  run = jax.jit(lambda learner: trainer.update(state, learner, traj, last_obs)[0])
+  box = {"l": state.learner}
+
+  def call():
+    box["l"] = run(box["l"])
+    jax.block_until_ready(box["l"].lr)
+  compile_s, median = _timed(call, repeats)
+  return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median, compile_s
+
+
 def training(trainer, state, repeats: int, iterations: int) -> tuple[float, float]:
   """(env steps/s of `iterations` train steps per call, compile s). The state is
   donated, as in the CLI."""
@@ -147,7 +174,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                            "measured in this process, on top of --set")
   parser.add_argument("--repeats", type=int, default=5)
   parser.add_argument("--iterations", type=int, default=2, help="train steps per timed call")
-  parser.add_argument("--skip", default="", help="comma list of physics,env,rollout to skip")
+  parser.add_argument("--skip", default="",
+                      help="comma list of physics,env,rollout,update,train to skip")
   parser.add_argument("--actions", default="random", choices=("random", "zero"),
                       help="physics-only and env-only actions: N(0, network.init_std^2) or 0")
   parser.add_argument("--out", default=None, help="JSON output path")
@@ -182,7 +210,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         row["env_sps"], row["env_compile_s"] = env_only(trainer, state, args.repeats, std)
       if i == 0 and "rollout" not in skip:
         row["rollout_sps"], row["rollout_compile_s"] = rollout_only(trainer, state, args.repeats)
-      if methods:
+      if methods and "update" not in skip:
+        row["update_sps"], row["update_compile_s"] = update_only(trainer, state, args.repeats)
+      if methods and "train" not in skip:
         row["train_sps"], row["compile_s"] = training(trainer, state, args.repeats,
                                                       args.iterations)
       row["peak_mem_gb"] = _peak_memory_gb()
@@ -193,8 +223,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           json.dump(result, f, indent=1)
       del trainer, state
 
-  cols = ["variant", "num_envs", "method", "physics_sps", "env_sps", "rollout_sps", "train_sps",
-          "compile_s", "peak_mem_gb"]
+  cols = ["variant", "num_envs", "method", "physics_sps", "env_sps", "rollout_sps",
+          "update_sps", "train_sps", "compile_s", "peak_mem_gb"]
   print("| " + " | ".join(cols) + " |")
   print("|" + "---|" * len(cols))
   for row in rows:

@@ -87,13 +87,20 @@ class ActorCritic:
     """Features of encoder `name` ('policy_encoder' | 'value_encoder')."""
     return self.modules[name].apply(encoder_params, x)
 
-  def policy_mean(self, params: Params, actor_obs: jax.Array) -> jax.Array:
-    z = self.encode("policy_encoder", params["policy_encoder"], actor_obs)
+  def policy_head(self, params: Params, z: jax.Array) -> jax.Array:
+    """Action mean from policy-encoder features (the PPO loss shares them with SRL)."""
     return self.modules["policy_head"].apply(params["policy_head"], z)
 
-  def value(self, params: Params, critic_obs: jax.Array) -> jax.Array:
-    z = self.encode("value_encoder", params["value_encoder"], critic_obs)
+  def value_head(self, params: Params, z: jax.Array) -> jax.Array:
     return self.modules["value_head"].apply(params["value_head"], z)[..., 0]
+
+  def policy_mean(self, params: Params, actor_obs: jax.Array) -> jax.Array:
+    return self.policy_head(params, self.encode("policy_encoder", params["policy_encoder"],
+                                                actor_obs))
+
+  def value(self, params: Params, critic_obs: jax.Array) -> jax.Array:
+    return self.value_head(params, self.encode("value_encoder", params["value_encoder"],
+                                               critic_obs))
 
 
 def make_actor_critic(network_config, actor_dim: int, critic_dim: int,

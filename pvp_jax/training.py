@@ -338,6 +338,10 @@ class Trainer:
     """The training rollout alone (for benchmarks): (learner, env_state, traj, last_obs)."""
     return self._rollout(state)
 
+  def update(self, state: TrainState, learner, traj, last_obs):
+    """The PPO(+SRL) update alone on a rollout's output (for benchmarks): (learner, metrics)."""
+    return self._ppo_update(state, learner, traj, last_obs)
+
   def _rollout(self, state: TrainState, student_acts=None):
     """num_steps env steps for all seeds. Returns the learner (rng advanced), the env
     state, the trajectory (leaves [S, T, N, ...]) and the last observation [S, N]."""
@@ -446,26 +450,32 @@ class Trainer:
     data = {"x": x, "action": traj["action"], "done": traj["done"]}
     if self.method.name == "pvp":
       # Same-time pairing by default; the reference code's o_t with priv_{t+1} on option.
+      # A view equal to the encoder input is not stored (see shared_input_keys).
       priv_source = (next_nobs["privileged_state"] if self.method.next_step_privileged
                      else nobs["privileged_state"])
       part = priv_source[..., self.pvp_indices]
       if self.encoder_key == "policy_encoder":
         data["view_full"] = jnp.concatenate([nobs["state"], part], axis=-1)
-        data["view_masked"] = x
       else:
         priv = nobs["privileged_state"]
-        data["view_full"] = priv.at[..., self.pvp_indices].set(part)
+        if self.method.next_step_privileged:
+          data["view_full"] = priv.at[..., self.pvp_indices].set(part)
         data["view_masked"] = priv.at[..., self.pvp_indices].set(0.0)
     if self.method.sequence_horizon:
       data["valid"] = window_valid(traj["done"], self.method.sequence_horizon)
     return data
 
-  def _srl_batch(self, srl_data, idx, num_envs) -> dict:
+  def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:
+    """The method's minibatch. Keys equal to the encoder's PPO input get that very
+    array, so `_srl_encode` can hand the method the PPO forward's features."""
     horizon = self.method.sequence_horizon
     t, n = idx // num_envs, idx % num_envs
+    shared = shared_input_keys(self.method, self.encoder_key)
     batch = {}
     for key in self.method.batch_keys:
-      if key in ("x", "view_full", "view_masked"):
+      if key in shared:
+        batch[key] = encoder_input
+      elif key in ("view_full", "view_masked"):
         batch[key] = srl_data[key][t, n]
     if horizon:
       num_steps = srl_data["done"].shape[0]
@@ -481,20 +491,24 @@ class Trainer:
     batch = jax.tree.map(lambda x: x[idx], samples)
     use_srl = srl_on and self.method is not None
     k_mask, k_srl = jax.random.split(key)
-    srl_batch = self._srl_batch(srl_data, idx, num_envs) if use_srl else None
+    inputs = {"policy_encoder": batch.actor_obs, "value_encoder": batch.critic_obs}
+    srl_batch = (self._srl_batch(srl_data, inputs[self.encoder_key], idx, num_envs)
+                 if use_srl else None)
     mask = jax.random.bernoulli(k_mask, float(self.config.srl.data_proportion),
                                 idx.shape).astype(jnp.float32)
 
     def loss_fn(params, srl_params):
-      mean = self.net.policy_mean(params, batch.actor_obs)
-      value = self.net.value(params, batch.critic_obs)
+      features = {k: self.net.encode(k, params[k], x) for k, x in inputs.items()}
+      mean = self.net.policy_head(params, features["policy_encoder"])
+      value = self.net.value_head(params, features["value_encoder"])
       losses = ppo.ppo_losses(mean, params["log_std"], value, batch, float(cfg.clip_eps),
                               float(cfg.value_clip))
       total = ppo.ppo_total_loss(losses, float(cfg.value_coef), float(cfg.entropy_coef))
       extra, aux = None, {}
       srl_loss = jnp.zeros(())
       if use_srl:
-        encode = functools.partial(self.net.encode, self.encoder_key)
+        name = self.encoder_key
+        encode = self._srl_encode(params[name], inputs[name], features[name])
         srl_loss, (extra, aux) = self.method.loss(
             srl_params, learner.srl.extra, encode, params[self.encoder_key], srl_batch,
             k_srl, mask)
@@ -533,6 +547,16 @@ class Trainer:
       stats["srl/mask_fraction"] = mask.mean()
       stats.update({f"srl/{k}": v for k, v in aux.items()})
     return learner, stats
+
+  def _srl_encode(self, encoder_params, ppo_input, ppo_features) -> Callable:
+    """The SRL target encoder. On the online params and the PPO input of that encoder
+    (the same objects, see `_srl_batch`) it returns the PPO forward's features: the
+    encoder then runs and backpropagates once for both losses instead of twice."""
+    def encode(params, x):
+      if params is encoder_params and x is ppo_input:
+        return ppo_features
+      return self.net.encode(self.encoder_key, params, x)
+    return encode
 
   # ---- tsd phase 2, per seed
   def _distill_update(self, learner: LearnerState, traj: dict):
@@ -593,6 +617,18 @@ class Trainer:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def shared_input_keys(method: SRLMethod, encoder_key: str) -> tuple[str, ...]:
+  """SRL batch keys whose value is the target encoder's PPO input: 'x' always, PvP's
+  masked view [o ; 0] for the policy encoder, its full view s_t for the value encoder."""
+  keys = ["x"]
+  if method.name == "pvp":
+    if encoder_key == "policy_encoder":
+      keys.append("view_masked")
+    elif not method.next_step_privileged:
+      keys.append("view_full")
+  return tuple(keys)
 
 
 def _apply(params, updates):

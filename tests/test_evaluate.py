@@ -153,10 +153,13 @@ def test_cli_missing_policy_and_happy_path_in_a_subprocess(pointmass_policy, tmp
 @pytest.fixture(scope="module")
 def oli_run(tmp_path_factory):
   """The CLI on an untrained (random-weight) Oli policy: both physics, the reference at
-  the MJX timestep and solver iterations, 2 envs x 10 control steps."""
+  the MJX timestep and solver iterations, 2 envs x 10 control steps. The robot files'
+  physics (dt 0.002, 10 / 20 iterations): both solvers converge there, so MJX and C agree
+  to QPOS_TOL (at the default 4 / 8 they part by ~3e-3 in 10 steps)."""
   folder = tmp_path_factory.mktemp("oli")
-  config = train.load_config(str(ROOT / "experiments" / "velocity.py"),
-                             {"smoke": True, "num_envs": 2})
+  config = train.load_config(str(ROOT / "experiments" / "velocity.py"), {
+      "smoke": True, "num_envs": 2, "env.overrides.sim_dt": 0.002,
+      "env.overrides.physics.iterations": 10, "env.overrides.physics.ls_iterations": 20})
   trainer = make_trainer(config)
   rng = np.random.default_rng(0)
   params = jax.tree.map(lambda s: (0.1 * rng.standard_normal(s.shape)).astype(s.dtype),

@@ -1,6 +1,7 @@
 """SRL methods: stop-gradient, PvP's zero slot, the interval gate, the data-proportion
 mask, SPR windows, VAE's KL, augmentations."""
 
+import dataclasses
 import types
 
 import jax
@@ -10,13 +11,13 @@ import optax
 import pytest
 
 from pvp_jax.config import tiny_config
-from pvp_jax.networks import MLP
+from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
 from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
 from pvp_jax.srl.spr import window_valid
 from pvp_jax.srl.vae import gaussian_kl_to_standard
-from pvp_jax.training import Trainer, make_trainer
+from pvp_jax.training import Trainer, make_trainer, shared_input_keys
 
 ENCODER = MLP((16, 8))
 
@@ -190,7 +191,8 @@ def test_spr_window_gather_follows_time_within_one_env():
   dones = jnp.zeros((num_steps, num_envs)).at[3, 1].set(1.0)
   data = {"x": x, "action": x * 10, "done": dones, "valid": window_valid(dones, 3)}
   idx = jnp.array([0 * num_envs + 0, 1 * num_envs + 1, 2 * num_envs + 0])
-  batch = Trainer._srl_batch(types.SimpleNamespace(method=method), data, idx, num_envs)
+  trainer = types.SimpleNamespace(method=method, encoder_key="policy_encoder")
+  batch = Trainer._srl_batch(trainer, data, x.reshape(-1, 1)[idx], idx, num_envs)
   np.testing.assert_array_equal(batch["seq_x"][0, :, 0], x[0:4, 0, 0])
   np.testing.assert_array_equal(batch["seq_x"][1, :, 0], x[1:5, 1, 0])
   np.testing.assert_array_equal(batch["seq_action"][2, :, 0], x[2:5, 0, 0] * 10)
@@ -281,5 +283,42 @@ def test_pvp_views_pair_the_privileged_part_by_term_name(next_step):
   slot = lin_vel.shape[-1]
   np.testing.assert_array_equal(data["view_full"][..., :-slot], nobs["state"])
   np.testing.assert_array_equal(data["view_full"][..., -slot:], lin_vel)
-  np.testing.assert_array_equal(data["view_masked"][..., -slot:], 0.0)
-  np.testing.assert_array_equal(data["view_masked"][..., :-slot], nobs["state"])
+  # The masked view [o ; 0] is the actor input itself (shared with the PPO forward).
+  assert "view_masked" not in data
+  assert "view_masked" in shared_input_keys(trainer.method, trainer.encoder_key)
+  np.testing.assert_array_equal(data["x"][..., -slot:], 0.0)
+  np.testing.assert_array_equal(data["x"][..., :-slot], nobs["state"])
+
+
+class _CountingActorCritic(ActorCritic):
+  """Counts encoder applications while a step is traced."""
+
+  def encode(self, name, encoder_params, x):
+    _ENCODE_CALLS.append(name)
+    return super().encode(name, encoder_params, x)
+
+
+_ENCODE_CALLS = []
+
+
+def _encoder_calls(cfg) -> dict:
+  trainer = make_trainer(cfg)
+  counting = _CountingActorCritic(**{f.name: getattr(trainer.net, f.name)
+                                     for f in dataclasses.fields(trainer.net)})
+  trainer = dataclasses.replace(trainer, net=counting, _run_cache={})
+  _ENCODE_CALLS.clear()
+  jax.eval_shape(trainer.train_step, trainer.init())
+  return {name: _ENCODE_CALLS.count(name) for name in ("policy_encoder", "value_encoder")}
+
+
+@pytest.mark.parametrize("method,target,extra", [
+    ("pvp", "policy", {"policy_encoder": 1, "value_encoder": 0}),  # view_full only
+    ("pvp", "value", {"policy_encoder": 0, "value_encoder": 1}),   # view_masked only
+    ("vae", "policy", {"policy_encoder": 0, "value_encoder": 0}),  # x is the actor input
+])
+def test_srl_reuses_the_ppo_forward_features(method, target, extra):
+  base = _encoder_calls(tiny_config("none"))
+  cfg = tiny_config(method)
+  cfg.srl.target_encoder = target
+  calls = _encoder_calls(cfg)
+  assert {k: calls[k] - base[k] for k in base} == extra

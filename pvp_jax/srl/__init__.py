@@ -9,7 +9,9 @@ not (BatchNorm statistics, EMA targets). `encode(encoder_params, x) -> z` is the
 target encoder (policy or value) whose parameters the SRL gradient also moves. `mask`
 [B] is the data-proportion Bernoulli mask: the loss is a mean over kept samples.
 
-Batch keys a method reads (the trainer builds only what `method.batch_keys` names):
+Batch keys a method reads (the trainer builds only what `method.batch_keys` names; a
+key whose value is the encoder's PPO input holds that very array, and `encode` of it with
+`encoder_params` returns the PPO forward's features, so the pass is not repeated):
   'x'            encoder input as the agent sees it in rollouts        [B, D]
   'view_full'    PvP view s = [o ; privileged part]                   [B, D]
   'view_masked'  PvP view s~ = [o ; 0]                                [B, D]
