@@ -5,7 +5,7 @@
 #   OUT=results bash scripts/bench_gpu.sh levers   # Oli 4096: robot-file vs default physics, levers
 #   OUT=results bash scripts/bench_gpu.sh targets  # Oli 4096 PPO(+PvP), G1 8192 PPO(+PvP)
 #   OUT=results bash scripts/bench_gpu.sh peer     # MuJoCo Playground's G1 + Brax PPO, alone
-#   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: every SRL method, bf16 networks
+#   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: learner alone (f32, bf16), training per method
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 set -u
 out=${OUT:-bench_results}
@@ -24,29 +24,29 @@ bench() {  # name seconds args...
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
-    bench oli_robot_vs_default 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none --skip env \
+    bench oli_robot_vs_default 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none --skip env,update \
       --variant "robot $ROBOT" --variant "default"
     bench oli_physics_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods '' --skip rollout \
-      --variant "it2 $P.iterations=2 $P.ls_iterations=4" \
+      --variant "default" --variant "it2 $P.iterations=2 $P.ls_iterations=4" \
       --variant "nodr env.overrides.domain_randomization.enabled=False" \
       --variant "noself $P.self_collisions=False" \
       --variant "elliptic $P.cone=elliptic"
     ;;
   targets)
-    bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout
-    bench g1_8192 300 --config $G1 --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout
+    bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
+    bench g1_8192 300 --config $G1 --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
     ;;
   peer)  # its physics-only numbers come first, its training number last; Brax PPO
-    # compiles its training and eval programs first (about 4 minutes for G1)
+    # compiles its training and eval programs first (no progress within 220 s on 2026-12-13)
     (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-3000000} BATCHES=8192 timeout 560 \
        python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
        | tee peer.log | tail -3)
     ;;
-  methods)
-    bench oli_methods 420 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
-      --skip env,rollout,physics
-    bench oli_bf16 150 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
-      --skip env,rollout,physics --variant "bf16 network.compute_dtype=bfloat16"
+  methods)  # the learner alone (no env compile) per method, f32 and bf16; then training
+    bench oli_update 220 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
+      --skip env,rollout,physics,train --variant "f32" --variant "bf16 network.compute_dtype=bfloat16"
+    bench oli_train_methods 350 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr,vae,simsiam \
+      --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | methods)"; exit 2 ;;
 esac
