@@ -319,7 +319,7 @@ def _cone_name(m: mujoco.MjModel) -> str:
 # ----------------------------------------------------------------------- rollout
 
 
-def rollout(wrapped_env, act, num_steps: int, state, record_qpos: bool = False) -> dict:
+def rollout(wrapped_env, act, num_steps: int, state, record_trajectories: bool = False) -> dict:
   """`num_steps` control steps of the deterministic policy on the wrapped (vmapped,
   auto-reset) env; per-step records with leaves [T, N, ...]. Pure; jit it."""
 
@@ -332,7 +332,7 @@ def rollout(wrapped_env, act, num_steps: int, state, record_qpos: bool = False) 
     force = getattr(nxt.pipeline_state, "actuator_force", None)
     if force is not None:
       rec["abs_torque"] = jnp.abs(force).mean(axis=-1)
-    if record_qpos:
+    if record_trajectories:
       rec.update({k: getattr(nxt.pipeline_state, k) for k in TRAJECTORY_FIELDS})
     return nxt, rec
 
@@ -397,10 +397,10 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
              reference: ReferencePhysics = ReferencePhysics(),
              keep_randomization: bool = False, keep_noise: bool = False, seed: int = 0,
              tolerances: dict[str, tuple[float, float]] | None = None,
-             record_qpos: bool = False, progress: bool = True) -> dict[str, Any]:
+             record_trajectories: bool = False, progress: bool = True) -> dict[str, Any]:
   """Runs the policy in the requested physics; returns the JSON-able result (plus
   'trajectories' {physics: {'qpos', 'qvel', 'ctrl', 'done'}} numpy arrays [T, N, ...]
-  with `record_qpos`)."""
+  with `record_trajectories`)."""
   import envs  # noqa: PLC0415
   from pvp_jax.policy import load_policy, read_policy_file, stored_config  # noqa: PLC0415
   from pvp_jax.training import wrap_env  # noqa: PLC0415
@@ -458,7 +458,7 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
       print(f"[evaluate] {kind}: compiling and running {num_envs} envs x {num_steps} steps",
             file=sys.stderr, flush=True)
     fn = jax.jit(functools.partial(rollout, wrapped[kind], policy.act, num_steps,
-                                   record_qpos=record_qpos))
+                                   record_trajectories=record_trajectories))
     t0 = time.perf_counter()
     compiled = fn.lower(initial).compile()
     t1 = time.perf_counter()
@@ -467,14 +467,14 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)
     result["timing_s"][kind] = {"compile": t1 - t0, "run": t2 - t1}
-    if record_qpos:
+    if record_trajectories:
       trajectories[kind] = {k: np.asarray(records[k]) for k in TRAJECTORY_FIELDS + ("done",)}
   if physics == "both":
     result["comparison"] = compare(result["kpis"]["mjx"], result["kpis"]["reference"],
                                    tolerances)
     verdicts = [r["verdict"] for r in result["comparison"].values()]
     result["verdict"] = "fail" if "fail" in verdicts else "pass"
-  if record_qpos:
+  if record_trajectories:
     result["trajectories"] = trajectories
   return result
 
@@ -621,7 +621,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        "reference runs the nominal model; allowed with --physics mjx only")
     result = evaluate(args.policy, args.physics, args.num_envs, args.seconds, sets, reference,
                       args.keep_randomization, args.keep_noise, args.seed, tolerances,
-                      record_qpos=args.trajectories is not None)
+                      record_trajectories=args.trajectories is not None)
   except (ValueError, KeyError, TypeError, FileNotFoundError, PolicyError) as e:
     parser.error(e.args[0] if e.args and isinstance(e.args[0], str) else str(e))
   trajectories = result.pop("trajectories", None)

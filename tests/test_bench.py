@@ -39,4 +39,3 @@ def test_update_only_runs_the_srl_update_on_a_synthetic_rollout(tmp_path):
                             "--out", str(out)]) == 0
   (row,) = json.loads(out.read_text())["rows"]
   assert row["method"] == "pvp" and row["update_sps"] > 0 and "train_sps" not in row
-
