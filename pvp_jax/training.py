@@ -442,15 +442,11 @@ class Trainer:
     return learner, metrics
 
   def _srl_data(self, nobs, traj, next_nobs) -> dict:
-    """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them)."""
-    if self.encoder_key == "policy_encoder":
-      x = self.actor_input(nobs)
-    else:
-      x = self.critic_input(nobs)
-    data = {"x": x, "action": traj["action"], "done": traj["done"]}
+    """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them). Inputs
+    equal to the encoder's PPO input are not stored (see shared_input_keys)."""
+    data = {}
     if self.method.name == "pvp":
       # Same-time pairing by default; the reference code's o_t with priv_{t+1} on option.
-      # A view equal to the encoder input is not stored (see shared_input_keys).
       priv_source = (next_nobs["privileged_state"] if self.method.next_step_privileged
                      else nobs["privileged_state"])
       part = priv_source[..., self.pvp_indices]
@@ -461,8 +457,11 @@ class Trainer:
         if self.method.next_step_privileged:
           data["view_full"] = priv.at[..., self.pvp_indices].set(part)
         data["view_masked"] = priv.at[..., self.pvp_indices].set(0.0)
-    if self.method.sequence_horizon:
-      data["valid"] = window_valid(traj["done"], self.method.sequence_horizon)
+    if self.method.sequence_horizon:   # SPR's windows over x and action
+      x = (self.actor_input(nobs) if self.encoder_key == "policy_encoder"
+           else self.critic_input(nobs))
+      data.update(x=x, action=traj["action"], done=traj["done"],
+                  valid=window_valid(traj["done"], self.method.sequence_horizon))
     return data
 
   def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:

@@ -286,8 +286,9 @@ def test_pvp_views_pair_the_privileged_part_by_term_name(next_step):
   # The masked view [o ; 0] is the actor input itself (shared with the PPO forward).
   assert "view_masked" not in data
   assert "view_masked" in shared_input_keys(trainer.method, trainer.encoder_key)
-  np.testing.assert_array_equal(data["x"][..., -slot:], 0.0)
-  np.testing.assert_array_equal(data["x"][..., :-slot], nobs["state"])
+  actor_input = trainer.actor_input(nobs)
+  np.testing.assert_array_equal(actor_input[..., -slot:], 0.0)
+  np.testing.assert_array_equal(actor_input[..., :-slot], nobs["state"])
 
 
 class _CountingActorCritic(ActorCritic):
