@@ -16,13 +16,21 @@ actions of the initial policy's std (`--actions random`, the default): MJX's sol
 stops early once every env has converged, so zero actions on a resting robot
 (`--actions zero`) flatter the physics.
 Every number is the median of `--repeats` timed calls after two warm-up calls.
+`--profile DIR` traces one more call of every update-only and training row with the
+JAX profiler and adds the trace's summary to the row (busy time and top events per
+trace line; on a GPU: per stream and per XLA op), so a device call brings back where
+the time goes without the trace files.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import glob
+import gzip
 import itertools
 import json
+import os
 import statistics
 import sys
 import time
@@ -48,6 +56,59 @@ def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
     times.append(time.perf_counter() - t)
   median = statistics.median(times)
   return first - median, median
+
+
+def summarize_trace(path: str, top: int = 12) -> dict:
+  """A perfetto trace (JSON) -> {"process/thread": {"span_ms", "busy_ms", "events",
+  "top": [[name, total_ms, count], ...]}}, busiest line first. span_ms runs from the
+  line's first event to its last, busy_ms is the union of its events: on a GPU stream,
+  busy well under span means the time goes to launch gaps and host syncs, not kernels."""
+  with gzip.open(path, "rt") as f:
+    events = json.load(f)["traceEvents"]
+  names = {}
+  for e in events:
+    if e.get("ph") == "M" and e.get("name") in ("process_name", "thread_name"):
+      names[(e["pid"], e.get("tid") if e["name"] == "thread_name" else None)] = e["args"]["name"]
+  spans = [e for e in events if e.get("ph") == "X" and "dur" in e]
+  by_line = collections.defaultdict(list)
+  for e in spans:
+    by_line[(e["pid"], e.get("tid"))].append(e)
+  lines = {}
+  for (pid, tid), line in by_line.items():
+    total, count = collections.Counter(), collections.Counter()
+    for e in line:
+      total[e["name"]] += e["dur"]
+      count[e["name"]] += 1
+    label = f"{names.get((pid, None), pid)}/{names.get((pid, tid), tid)}"
+    span = max(e["ts"] + e["dur"] for e in line) - min(e["ts"] for e in line)
+    lines[label] = {"span_ms": span / 1e3, "busy_ms": _union_length(line) / 1e3,
+                    "events": len(line),
+                    "top": [[n, t / 1e3, count[n]] for n, t in total.most_common(top)]}
+  return dict(sorted(lines.items(), key=lambda kv: -kv[1]["busy_ms"]))
+
+
+def _union_length(events) -> float:
+  """Length of the union of [ts, ts + dur) over events (nested host spans overlap)."""
+  length, reach = 0.0, -float("inf")
+  for e in sorted(events, key=lambda e: e["ts"]):
+    lo, hi = max(e["ts"], reach), e["ts"] + e["dur"]
+    if hi > lo:
+      length += hi - lo
+    reach = max(reach, hi)
+  return length
+
+
+def _profiled(call: Callable[[], Any], log_dir: str) -> dict:
+  """Summary of one `call()` traced by the JAX profiler into `log_dir`; {"error": ...}
+  when tracing fails (e.g. no CUPTI on a GPU machine), so the row keeps its timings."""
+  try:
+    with jax.profiler.trace(log_dir, create_perfetto_trace=True):
+      call()
+    traces = glob.glob(os.path.join(log_dir, "plugins", "profile", "*",
+                                    "perfetto_trace.json.gz"))
+    return summarize_trace(max(traces, key=os.path.getmtime))
+  except Exception as e:  # noqa: BLE001 - a failed trace must not lose the measured row
+    return {"error": f"{type(e).__name__}: {e}"}
 
 
 def _actions(key, shape, std: float | None):
@@ -124,10 +185,12 @@ def rollout_only(trainer, state, repeats: int) -> tuple[float, float]:
   return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median, compile_s
 
 
-def update_only(trainer, state, repeats: int) -> tuple[float, float]:
+def update_only(trainer, state, repeats: int,
+                profile_dir: str | None = None) -> tuple[float, float, dict | None]:
   """(env steps/s learned from, compile s) of the update alone (GAE, epochs x minibatches,
   the SRL loss) on a synthetic rollout of the real shapes: the learner's cost without the
-  env, so the methods compare on it directly and no env program is compiled."""
+  env, so the methods compare on it directly and no env program is compiled. With
+  `profile_dir`, also the trace summary of one more call."""
   shapes = jax.eval_shape(trainer.rollout, state)[2:]
   keys = iter(jax.random.split(jax.random.PRNGKey(2), len(jax.tree.leaves(shapes))))
 
@@ -145,20 +208,24 @@ def update_only(trainer, state, repeats: int) -> tuple[float, float]:
     box["l"] = run(box["l"])
     jax.block_until_ready(box["l"].lr)
   compile_s, median = _timed(call, repeats)
-  return trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median, compile_s
+  profile = _profiled(call, profile_dir) if profile_dir else None
+  sps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median
+  return sps, compile_s, profile
 
 
-def training(trainer, state, repeats: int, iterations: int) -> tuple[float, float]:
-  """(env steps/s of `iterations` train steps per call, compile s). The state is
-  donated, as in the CLI."""
+def training(trainer, state, repeats: int, iterations: int,
+             profile_dir: str | None = None) -> tuple[float, float, dict | None]:
+  """(env steps/s of `iterations` train steps per call, compile s, trace summary of one
+  more call with `profile_dir`). The state is donated, as in the CLI."""
   box = {"s": state}
 
   def call():
     box["s"], _ = trainer.run(box["s"], iterations, donate=True)
     jax.block_until_ready(box["s"].iteration)
   compile_s, median = _timed(call, repeats)
+  profile = _profiled(call, profile_dir) if profile_dir else None
   sps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps * iterations / median
-  return sps, compile_s
+  return sps, compile_s, profile
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -179,6 +246,9 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--actions", default="random", choices=("random", "zero"),
                       help="physics-only and env-only actions: N(0, network.init_std^2) or 0")
   parser.add_argument("--out", default=None, help="JSON output path")
+  parser.add_argument("--profile", default=None, metavar="DIR",
+                      help="trace one more update-only and training call per row into DIR; "
+                           "the rows get the traces' summaries (update_profile, train_profile)")
   args = parser.parse_args(argv)
   overrides = _assignments(args.set, "--set")
   variants = [_variant(v) for v in args.variant] or [("base", {})]
@@ -210,14 +280,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         row["env_sps"], row["env_compile_s"] = env_only(trainer, state, args.repeats, std)
       if i == 0 and "rollout" not in skip:
         row["rollout_sps"], row["rollout_compile_s"] = rollout_only(trainer, state, args.repeats)
+      trace_dir = f"{args.profile}/{name}_{num_envs}_{method}_" if args.profile else None
       if methods and "update" not in skip:
-        row["update_sps"], row["update_compile_s"] = update_only(trainer, state, args.repeats)
+        row["update_sps"], row["update_compile_s"], profile = update_only(
+            trainer, state, args.repeats, trace_dir and trace_dir + "update")
+        if profile:
+          row["update_profile"] = profile
       if methods and "train" not in skip:
-        row["train_sps"], row["compile_s"] = training(trainer, state, args.repeats,
-                                                      args.iterations)
+        row["train_sps"], row["compile_s"], profile = training(
+            trainer, state, args.repeats, args.iterations, trace_dir and trace_dir + "train")
+        if profile:
+          row["train_profile"] = profile
       row["peak_mem_gb"] = _peak_memory_gb()
       rows.append(row)
-      print(json.dumps(row), flush=True)
+      print(json.dumps({k: v for k, v in row.items() if not k.endswith("_profile")}), flush=True)
+      for kind in ("update", "train"):
+        if f"{kind}_profile" in row:
+          _print_profile(kind, row[f"{kind}_profile"])
       if args.out:  # after every row: a run stopped by a time limit keeps what it measured
         with open(args.out, "w") as f:
           json.dump(result, f, indent=1)
@@ -243,6 +322,17 @@ def _variant(text: str) -> tuple[str, dict[str, Any]]:
     raise ValueError(f"--variant {text!r}: starts with a name, then KEY=VALUE items; "
                      "e.g. --variant 'dt005 env.overrides.sim_dt=0.005'")
   return name, _assignments(items, f"--variant {name}")
+
+
+def _print_profile(kind: str, profile: dict, lines: int = 4, events: int = 5) -> None:
+  if "error" in profile:
+    print(f"  {kind} trace failed: {profile['error']}")
+    return
+  print(f"  {kind} trace, busiest lines:")
+  for label, line in list(profile.items())[:lines]:
+    top = "; ".join(f"{n[:60]} {t:.2f} ms x{c}" for n, t, c in line["top"][:events])
+    print(f"    {label}: busy {line['busy_ms']:.1f} of {line['span_ms']:.1f} ms, "
+          f"{line['events']} events | {top}")
 
 
 def _fmt(v) -> str:

@@ -5,8 +5,15 @@
 #   OUT=results bash scripts/bench_gpu.sh levers   # Oli 4096: robot-file vs default physics, levers
 #   OUT=results bash scripts/bench_gpu.sh targets  # Oli 4096 PPO(+PvP), G1 8192 PPO(+PvP)
 #   OUT=results bash scripts/bench_gpu.sh peer     # MuJoCo Playground's G1 + Brax PPO, alone
-#   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: learner alone (f32, bf16), training per method
+#   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
+#   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
+#
+# Compiles take 40-90 s a row, most of a call. The persistent compilation cache
+# (JAX_COMPILATION_CACHE_DIR, default /tmp/jaxcache) is seeded from .jaxcache/cache.tar.gz
+# when that file was carried, and packed into $OUT/jaxcache.tar.gz at the end (when under
+# the 16 MiB a returned file may have): copy it into .jaxcache/ (git-ignored) and carry
+# .jaxcache with the next call. Its entries hold per card kind, JAX version and program.
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
@@ -21,6 +28,17 @@ bench() {  # name seconds args...
   timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 --out "$out/$name.json" "$@" \
     2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' | tee "$out/$name.log"
 }
+cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
+export JAX_COMPILATION_CACHE_DIR=$cache
+mkdir -p "$cache"
+[ -f .jaxcache/cache.tar.gz ] && tar xzf .jaxcache/cache.tar.gz -C "$cache"
+pack_cache() {
+  tar czf "$out/jaxcache.tar.gz" -C "$cache" .
+  if [ "$(stat -c %s "$out/jaxcache.tar.gz")" -gt $((16 * 1024 * 1024)) ]; then
+    echo "compilation cache over 16 MiB: not returned"; rm -f "$out/jaxcache.tar.gz"
+  fi
+}
+trap pack_cache EXIT
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
@@ -42,11 +60,20 @@ case "${1:-levers}" in
        python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
        | tee peer.log | tail -3)
     ;;
-  methods)  # the learner alone (no env compile) per method, f32 and bf16; then training
-    bench oli_update 220 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,simsiam,vae,spr \
-      --skip env,rollout,physics,train --variant "f32" --variant "bf16 network.compute_dtype=bfloat16"
-    bench oli_train_methods 350 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr,vae,simsiam \
+  learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
+    # per method with a trace summary per row (where the SRL time goes), then bf16
+    # networks and twice the minibatches for PPO and PvP (time per minibatch step flat:
+    # launch-bound; halved: throughput-bound). On 2026-12-13 (H200) a row took 41-52 s,
+    # nearly all of it compile.
+    bench oli_update 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,spr \
+      --skip env,rollout,physics,train --profile /tmp/traces
+    bench oli_update_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
+      --skip env,rollout,physics,train --variant "bf16 network.compute_dtype=bfloat16" \
+      --variant "mb8 ppo.num_minibatches=8"
+    ;;
+  methods)  # training per method (75-90 s compile a row on 2026-12-13)
+    bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
-  *) echo "unknown plan $1 (levers | targets | peer | methods)"; exit 2 ;;
+  *) echo "unknown plan $1 (levers | targets | peer | learner | methods)"; exit 2 ;;
 esac

@@ -1,6 +1,7 @@
 """pvp_jax.bench: variants, rows and JSON on the cheap pointmass task (numbers are not
 checked here: performance is measured on the GPU, see docs/benchmarks.md)."""
 
+import gzip
 import json
 
 import pytest
@@ -39,3 +40,27 @@ def test_update_only_runs_the_srl_update_on_a_synthetic_rollout(tmp_path):
                             "--out", str(out)]) == 0
   (row,) = json.loads(out.read_text())["rows"]
   assert row["method"] == "pvp" and row["update_sps"] > 0 and "train_sps" not in row
+
+
+def test_trace_summary_counts_busy_time_once_per_line(tmp_path):
+  path = tmp_path / "perfetto_trace.json.gz"
+  meta = [{"ph": "M", "pid": 1, "name": "process_name", "args": {"name": "/device:GPU:0"}},
+          {"ph": "M", "pid": 1, "tid": 7, "name": "thread_name", "args": {"name": "stream"}}]
+  kernels = [{"ph": "X", "pid": 1, "tid": 7, "ts": ts, "dur": dur, "name": name}
+             for ts, dur, name in [(0, 100, "a"), (50, 100, "b"), (400, 100, "a")]]
+  with gzip.open(path, "wt") as f:
+    json.dump({"traceEvents": meta + kernels}, f)
+  (line,) = bench.summarize_trace(str(path)).items()
+  assert line[0] == "/device:GPU:0/stream"
+  assert line[1]["span_ms"] == 0.5 and line[1]["busy_ms"] == 0.25 and line[1]["events"] == 3
+  assert line[1]["top"] == [["a", 0.2, 2], ["b", 0.1, 1]]
+
+
+def test_profile_adds_trace_summaries_to_the_rows(tmp_path):
+  out = tmp_path / "bench.json"
+  assert bench.main(BASE + ["--methods", "none", "--skip", "env,rollout", "--out", str(out),
+                            "--profile", str(tmp_path / "traces")]) == 0
+  (row,) = json.loads(out.read_text())["rows"]
+  for kind in ("update", "train"):
+    lines = row[f"{kind}_profile"]
+    assert lines and all(0 < line["busy_ms"] <= line["span_ms"] + 1e-6 for line in lines.values())
