@@ -125,6 +125,16 @@ PHYSICS_JACOBIANS = {"auto": mujoco.mjtJacobian.mjJAC_AUTO,
                      "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
 
 
+def resolve_jacobian(name: str, backend: str) -> mujoco.mjtJacobian:
+  """physics.jacobian -> MuJoCo's enum. 'auto' is MuJoCo's choice (dense below 60 DoF)
+  except on XLA:CPU, where sparse is faster (16 Oli envs: 2,141 vs 1,707 env steps/s)
+  and avoids a deadlock: with dense, jaxlib 0.10's batched LAPACK Cholesky (mass matrix
+  and solver Hessian factorised concurrently) blocks every CPU pool thread from 64 envs."""
+  if name == "auto" and backend == "cpu":
+    return mujoco.mjtJacobian.mjJAC_SPARSE
+  return PHYSICS_JACOBIANS[name]
+
+
 def remove_self_collision_pairs(scene: mujoco.MjSpec) -> None:
   """Deletes the explicit contact pairs that do not involve the floor (the robots
   collide through <pair>s only), in place: a speed lever (fewer constraint rows)."""
@@ -144,7 +154,7 @@ def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDi
   if ph.ls_iterations is not None:
     mj_model.opt.ls_iterations = ph.ls_iterations
   mj_model.opt.cone = PHYSICS_CONES[ph.cone]
-  mj_model.opt.jacobian = PHYSICS_JACOBIANS[ph.jacobian]
+  mj_model.opt.jacobian = resolve_jacobian(ph.jacobian, jax.default_backend())
 
 
 # --------------------------------------------------------------------- validation

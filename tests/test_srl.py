@@ -316,6 +316,7 @@ def _encoder_calls(cfg) -> dict:
     ("pvp", "policy", {"policy_encoder": 1, "value_encoder": 0}),  # view_full only
     ("pvp", "value", {"policy_encoder": 0, "value_encoder": 1}),   # view_masked only
     ("vae", "policy", {"policy_encoder": 0, "value_encoder": 0}),  # x is the actor input
+    ("simsiam", "policy", {"policy_encoder": 1, "value_encoder": 0}),  # identity view shared
 ])
 def test_srl_reuses_the_ppo_forward_features(method, target, extra):
   base = _encoder_calls(tiny_config("none"))

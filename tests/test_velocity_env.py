@@ -470,7 +470,13 @@ def test_physics_options_reach_the_model():
   assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
   floor = m.geom("floor").id
   assert m.npair == 2 and all(floor in pair for pair in zip(m.pair_geom1, m.pair_geom2))
-  assert envs.make(OLI).mj_model.npair == 7   # feet-floor + 5 leg self-collision pairs
+  default = envs.make(OLI).mj_model
+  assert default.npair == 7   # feet-floor + 5 leg self-collision pairs
+  assert default.opt.jacobian == velocity.resolve_jacobian("auto", jax.default_backend())
+  # auto: sparse on XLA:CPU (faster; dense deadlocks jaxlib 0.10 from 64 envs), else MuJoCo's
+  assert velocity.resolve_jacobian("auto", "cpu") == mujoco.mjtJacobian.mjJAC_SPARSE
+  assert velocity.resolve_jacobian("auto", "gpu") == mujoco.mjtJacobian.mjJAC_AUTO
+  assert velocity.resolve_jacobian("dense", "cpu") == mujoco.mjtJacobian.mjJAC_DENSE
   with pytest.raises(TypeError, match=r"physics\.self_collisions' got 'no'"):
     envs.make(OLI, physics=dict(self_collisions="no"))
 
