@@ -10,10 +10,11 @@
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Compiles take 40-90 s a row, most of a call. The persistent compilation cache
-# (JAX_COMPILATION_CACHE_DIR, default /tmp/jaxcache) is seeded from .jaxcache/cache.tar.gz
-# when that file was carried, and packed into $OUT/jaxcache.tar.gz at the end (when under
-# the 16 MiB a returned file may have): copy it into .jaxcache/ (git-ignored) and carry
-# .jaxcache with the next call. Its entries hold per card kind, JAX version and program.
+# (JAX_COMPILATION_CACHE_DIR, default /tmp/jaxcache) is seeded from .jaxcache/jaxcache.tgz.*
+# when carried, and packed into $OUT/jaxcache.tgz.00, .01 at the end (15 MiB parts: a
+# returned file may have 16 MiB; more than 2 parts would not travel back with the wheels).
+# Copy the parts into .jaxcache/ (git-ignored) and carry .jaxcache with the next call.
+# Its entries hold per card kind, JAX version and program.
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
@@ -31,11 +32,13 @@ bench() {  # name seconds args...
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 export JAX_COMPILATION_CACHE_DIR=$cache
 mkdir -p "$cache"
-[ -f .jaxcache/cache.tar.gz ] && tar xzf .jaxcache/cache.tar.gz -C "$cache"
+if ls .jaxcache/jaxcache.tgz.* > /dev/null 2>&1; then
+  cat .jaxcache/jaxcache.tgz.* | tar xz -C "$cache" && echo "compilation cache seeded"
+fi
 pack_cache() {
-  tar czf "$out/jaxcache.tar.gz" -C "$cache" .
-  if [ "$(stat -c %s "$out/jaxcache.tar.gz")" -gt $((16 * 1024 * 1024)) ]; then
-    echo "compilation cache over 16 MiB: not returned"; rm -f "$out/jaxcache.tar.gz"
+  tar cz -C "$cache" . | split -b 15m -d - "$out/jaxcache.tgz."
+  if [ -e "$out/jaxcache.tgz.02" ]; then
+    echo "compilation cache over 30 MiB: not returned"; rm -f "$out"/jaxcache.tgz.*
   fi
 }
 trap pack_cache EXIT
