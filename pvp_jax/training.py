@@ -415,17 +415,20 @@ class Trainer:
       advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
     nobs = self.normalize(learner.obs_norm, traj["obs"])
+    encoder_inputs = {"policy_encoder": self.actor_input(nobs),
+                      "value_encoder": self.critic_input(nobs)}
     flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
     log_std = learner.params["log_std"]
     samples = ppo.PPOBatch(
-        actor_obs=flat(self.actor_input(nobs)), critic_obs=flat(self.critic_input(nobs)),
+        actor_obs=flat(encoder_inputs["policy_encoder"]),
+        critic_obs=flat(encoder_inputs["value_encoder"]),
         action=flat(traj["action"]), log_prob=flat(traj["log_prob"]), mean=flat(traj["mean"]),
         log_std=jnp.broadcast_to(log_std, (num_steps * num_envs,) + log_std.shape),
         value=flat(traj["value"]), advantage=flat(advantages), target=flat(targets))
     srl_data = None
     if srl_on and self.method is not None:
       next_nobs = self.normalize(learner.obs_norm, traj["next_obs"]) if "next_obs" in traj else None
-      srl_data = self._srl_data(nobs, traj, next_nobs)
+      srl_data = self._srl_data(nobs, encoder_inputs[self.encoder_key], traj, next_nobs)
 
     def minibatch(learner, idx, key):
       return self._minibatch_update(learner, samples, srl_data, idx, key, num_envs, srl_on)
@@ -441,9 +444,10 @@ class Trainer:
     metrics["srl/active"] = jnp.asarray(float(srl_on and self.method is not None))
     return learner, metrics
 
-  def _srl_data(self, nobs, traj, next_nobs) -> dict:
-    """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them). Inputs
-    equal to the encoder's PPO input are not stored (see shared_input_keys)."""
+  def _srl_data(self, nobs, encoder_input, traj, next_nobs) -> dict:
+    """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them); encoder_input
+    is the target encoder's PPO input [T, N, D]. Inputs equal to it are not stored for
+    the minibatch (see shared_input_keys); SPR's windows gather from it."""
     data = {}
     if self.method.name == "pvp":
       # Same-time pairing by default; the reference code's o_t with priv_{t+1} on option.
@@ -458,9 +462,7 @@ class Trainer:
           data["view_full"] = priv.at[..., self.pvp_indices].set(part)
         data["view_masked"] = priv.at[..., self.pvp_indices].set(0.0)
     if self.method.sequence_horizon:   # SPR's windows over x and action
-      x = (self.actor_input(nobs) if self.encoder_key == "policy_encoder"
-           else self.critic_input(nobs))
-      data.update(x=x, action=traj["action"], done=traj["done"],
+      data.update(x=encoder_input, action=traj["action"], done=traj["done"],
                   valid=window_valid(traj["done"], self.method.sequence_horizon))
     return data
 
@@ -509,8 +511,7 @@ class Trainer:
         name = self.encoder_key
         encode = self._srl_encode(params[name], inputs[name], features[name])
         srl_loss, (extra, aux) = self.method.loss(
-            srl_params, learner.srl.extra, encode, params[self.encoder_key], srl_batch,
-            k_srl, mask)
+            srl_params, learner.srl.extra, encode, params[name], srl_batch, k_srl, mask)
         total = total + float(self.config.srl.coef) * srl_loss
       return total, (losses, srl_loss, extra, aux)
 

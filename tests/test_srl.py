@@ -277,7 +277,8 @@ def test_pvp_views_pair_the_privileged_part_by_term_name(next_step):
   next_nobs = {"state": nobs["state"],
                "privileged_state": jax.random.normal(k3, (3, 2, trainer.privileged_dim))}
   traj = {"action": jnp.zeros((3, 2, 2)), "done": jnp.zeros((3, 2))}
-  data = trainer._srl_data(nobs, traj, next_nobs if next_step else None)
+  data = trainer._srl_data(nobs, trainer.actor_input(nobs), traj,
+                           next_nobs if next_step else None)
   source = (next_nobs if next_step else nobs)["privileged_state"]
   lin_vel = source[..., layout.slice("base_lin_vel")]
   slot = lin_vel.shape[-1]
