@@ -5,6 +5,7 @@
 #   OUT=results bash scripts/bench_gpu.sh levers   # Oli 4096: robot-file vs default physics, levers
 #   OUT=results bash scripts/bench_gpu.sh targets  # Oli 4096 PPO(+PvP), G1 8192 PPO(+PvP)
 #   OUT=results bash scripts/bench_gpu.sh peer     # MuJoCo Playground's G1 + Brax PPO, alone
+#   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
@@ -28,6 +29,14 @@ bench() {  # name seconds args...
   echo "=== $name ($(date +%T))"
   timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 --out "$out/$name.json" "$@" \
     2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' | tee "$out/$name.log"
+}
+peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO. Brax's training/sps excludes its
+  # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 3 epochs of
+  # 1M steps, the first one includes the training compile, the later ones give the rate.
+  echo "=== peer ($(date +%T))"
+  (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-3000000} NUM_EVALS=4 RUN_EVALS=0 BATCHES=8192 \
+     timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
+     | grep -v -i 'warp\|warnings.warn' | tee peer.log | tail -3)
 }
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 export JAX_COMPILATION_CACHE_DIR=$cache
@@ -57,11 +66,12 @@ case "${1:-levers}" in
     bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
     bench g1_8192 300 --config $G1 --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
     ;;
-  peer)  # its physics-only numbers come first, its training number last; Brax PPO
-    # compiles its training and eval programs first (no progress within 220 s on 2026-12-13)
-    (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-3000000} BATCHES=8192 timeout 560 \
-       python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 | grep -v -i 'warp\|warnings.warn' \
-       | tee peer.log | tail -3)
+  peer)  # alone; its physics-only numbers come first, its training number last
+    peer 560
+    ;;
+  g1_vs_peer)  # the G1 target in one call: ours (PPO+PvP first), then the peer
+    bench g1_8192 250 --config $G1 --num-envs ${N_G1:-8192} --methods pvp,none --skip env,rollout,update
+    peer 320
     ;;
   learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
     # per method with a trace summary per row (where the SRL time goes), then bf16
@@ -78,5 +88,5 @@ case "${1:-levers}" in
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
-  *) echo "unknown plan $1 (levers | targets | peer | learner | methods)"; exit 2 ;;
+  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | methods)"; exit 2 ;;
 esac
