@@ -495,8 +495,10 @@ class Trainer:
     inputs = {"policy_encoder": batch.actor_obs, "value_encoder": batch.critic_obs}
     srl_batch = (self._srl_batch(srl_data, inputs[self.encoder_key], idx, num_envs)
                  if use_srl else None)
-    mask = jax.random.bernoulli(k_mask, float(self.config.srl.data_proportion),
-                                idx.shape).astype(jnp.float32)
+    keep_prob = float(self.config.srl.data_proportion)
+    # A constant mask at p = 1 lets XLA drop the RNG and the masking from the graph.
+    mask = (jnp.ones(idx.shape) if keep_prob >= 1.0 else
+            jax.random.bernoulli(k_mask, keep_prob, idx.shape).astype(jnp.float32))
 
     def loss_fn(params, srl_params):
       features = {k: self.net.encode(k, params[k], x) for k, x in inputs.items()}
@@ -518,7 +520,8 @@ class Trainer:
     srl_params = learner.srl.params if use_srl else None
     (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
         loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
-    finite = jnp.isfinite(total) & _all_finite(grads) & _all_finite(srl_grads)
+    grad_norm = _global_norm(grads)
+    finite = jnp.isfinite(total) & jnp.isfinite(grad_norm) & jnp.isfinite(_global_norm(srl_grads))
 
     lr = learner.lr
     if cfg.lr_schedule == "adaptive":
@@ -539,7 +542,7 @@ class Trainer:
     learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
 
     stats = {f"ppo/{k}": v for k, v in losses.items()}
-    stats["ppo/grad_norm"] = _global_norm(grads)
+    stats["ppo/grad_norm"] = grad_norm
     stats["ppo/total_loss"] = total
     stats["learner/nonfinite_skips"] = 1.0 - finite.astype(jnp.float32)
     if use_srl:
@@ -571,7 +574,7 @@ class Trainer:
       del key
       loss, grads = jax.value_and_grad(functools.partial(tsd.distill_loss, self.student_net))(
           learner.student, proprio[idx], teacher_action[idx])
-      finite = jnp.isfinite(loss) & _all_finite(grads)
+      finite = jnp.isfinite(loss) & jnp.isfinite(_global_norm(grads))
       updates, opt_state = optimizer.update(grads, learner.student_opt_state, learner.student)
       new = learner.replace(student=_apply(learner.student, updates), student_opt_state=opt_state)
       learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
@@ -635,15 +638,14 @@ def _apply(params, updates):
   return jax.tree.map(lambda p, u: p + u, params, updates)
 
 
-def _all_finite(tree) -> jax.Array:
+def _global_norm(tree) -> jax.Array:
+  """L2 norm of all leaves, over one flat vector (one reduction, not one per leaf). It
+  is non-finite when any element is, or when the squares overflow (|g| > ~1e19): either
+  way the update is skipped."""
   leaves = jax.tree.leaves(tree)
   if not leaves:
-    return jnp.asarray(True)
-  return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
-
-
-def _global_norm(tree) -> jax.Array:
-  return jnp.sqrt(sum(jnp.sum(x ** 2) for x in jax.tree.leaves(tree)))
+    return jnp.zeros(())
+  return jnp.linalg.norm(jnp.concatenate([jnp.ravel(x) for x in leaves]))
 
 
 def _reduce_stats(stats: dict) -> dict:

@@ -8,6 +8,7 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
+#   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Compiles take 40-90 s a row, most of a call. The persistent compilation cache
@@ -24,11 +25,13 @@ OLI=experiments/velocity.py
 G1=experiments/g1_velocity.py
 P=env.overrides.physics
 ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the robot files'
-bench() {  # name seconds args...
-  local name=$1 limit=$2; shift 2
+bench() {  # name seconds args...; runs the tree $TREE (default: this one)
+  local name=$1 limit=$2 dest; shift 2
+  dest=$(realpath "$out")
   echo "=== $name ($(date +%T))"
-  timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 --out "$out/$name.json" "$@" \
-    2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' | tee "$out/$name.log"
+  (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 \
+     --out "$dest/$name.json" "$@" 2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' \
+     | tee "$dest/$name.log")
 }
 peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO. Brax's training/sps excludes its
   # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 3 epochs of
@@ -84,9 +87,20 @@ case "${1:-levers}" in
       --skip env,rollout,physics,train --variant "bf16 network.compute_dtype=bfloat16" \
       --variant "mb8 ppo.num_minibatches=8"
     ;;
+  learner_ab)  # the learner before and after a change, in one call: update-only rows of
+    # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
+    # `git archive REV pvp_jax envs robots experiments | tar x -C .bench_base`), then of
+    # this tree (with trace summaries), then this tree's training rows
+    TREE=${BASE_TREE:?set BASE_TREE} bench base_update 130 --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods none,pvp --skip env,rollout,physics,train
+    bench oli_update 200 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
+      --skip env,rollout,physics,train --profile /tmp/traces
+    bench oli_train 220 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
+      --skip env,rollout,physics,update
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
-  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | methods)"; exit 2 ;;
+  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab | methods)"; exit 2 ;;
 esac

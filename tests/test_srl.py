@@ -45,6 +45,28 @@ def test_negative_cosine_stops_gradient():
   np.testing.assert_allclose(negative_cosine(p, 2 * p), -1.0, rtol=1e-6)
 
 
+def test_siamese_predictor_normalises_each_view_on_its_own():
+  """The views share one stacked call, but each keeps its own BatchNorm statistics (of
+  its kept samples), as with one call per view; the parameters are shared."""
+  module = SiamesePredictor(16, 8)
+  z1, z2 = jax.random.normal(jax.random.PRNGKey(0), (2, 32, 8))
+  variables = module.init(jax.random.PRNGKey(1), jnp.stack([z1, z2]))
+  shapes = sorted(x.shape for x in jax.tree.leaves(variables["params"]))
+  assert shapes == sorted([(8, 16), (16,), (16,), (16, 8), (8,)])  # none per view
+  mask = (jnp.arange(32) % 3 > 0).astype(jnp.float32)
+
+  def second_view(first):
+    p, _ = module.apply(variables, jnp.stack([first, z2]), mask, mutable=["batch_stats"])
+    return p[1]
+  np.testing.assert_allclose(second_view(z1), second_view(5.0 * z1 + 3.0), rtol=1e-5, atol=1e-6)
+  # Masked-out samples of a view do not move its statistics.
+  p, _ = module.apply(variables, jnp.stack([z1, z2]), mask, mutable=["batch_stats"])
+  z2_moved = jnp.where(mask[:, None] > 0, z2, 100.0)
+  p_moved, _ = module.apply(variables, jnp.stack([z1, z2_moved]), mask, mutable=["batch_stats"])
+  kept = np.asarray(mask) > 0
+  np.testing.assert_allclose(p[1][kept], p_moved[1][kept], rtol=1e-5, atol=1e-6)
+
+
 def test_pvp_gradient_skips_the_target_branch(pvp_setup):
   method, enc_params, state, batch = pvp_setup
   mask = jnp.ones(64)
@@ -62,8 +84,8 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
 
   def reference(e, detach):
     z, zm = _encode(e, batch["view_full"]), _encode(e, batch["view_masked"])
-    (p, pm), _ = module.apply({"params": state.params, **state.extra}, z, zm, mask,
-                              mutable=["batch_stats"])
+    (p, pm), _ = module.apply({"params": state.params, **state.extra}, jnp.stack([z, zm]),
+                              mask, mutable=["batch_stats"])
     tz, tzm = (z_const, zm_const) if detach else (z, zm)
     return 0.5 * jnp.mean(-cosine(p, tzm) - cosine(pm, tz))
 

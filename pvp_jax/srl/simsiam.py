@@ -12,28 +12,29 @@ from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
 from pvp_jax.srl.augmentations import make_augmentation
 
 
-class Predictor(nn.Module):
+class _BatchNorm(nn.Module):
+  """Train-mode BatchNorm over the kept samples of this minibatch (mask positional, for
+  nn.vmap)."""
+
+  @nn.compact
+  def __call__(self, h, mask):
+    return nn.BatchNorm(use_running_average=False, momentum=0.9)(
+        h, mask=None if mask is None else mask[:, None])
+
+
+class SiamesePredictor(nn.Module):
+  """One predictor applied to views stacked on axis 0, z [V, B, D] -> p [V, B, out]:
+  one matmul per layer for all views (fewer GPU kernels), BatchNorm statistics per view
+  as with one call per view, all parameters shared."""
   hidden: int
   out: int
 
   @nn.compact
   def __call__(self, z, mask=None):
     h = nn.Dense(self.hidden, use_bias=False)(z)
-    # Train-mode BatchNorm: statistics of the kept samples of this minibatch.
-    h = nn.BatchNorm(use_running_average=False, momentum=0.9)(
-        h, mask=None if mask is None else mask[:, None])
-    return nn.Dense(self.out)(nn.relu(h))
-
-
-class SiamesePredictor(nn.Module):
-  """One predictor applied to both views (shared parameters, BN stats per call)."""
-  hidden: int
-  out: int
-
-  @nn.compact
-  def __call__(self, z1, z2, mask=None):
-    predictor = Predictor(self.hidden, self.out)
-    return predictor(z1, mask), predictor(z2, mask)
+    per_view = nn.vmap(_BatchNorm, in_axes=(0, None), variable_axes={"params": None,
+                       "batch_stats": 0}, split_rngs={"params": False})
+    return nn.Dense(self.out)(nn.relu(per_view()(h, mask)))
 
 
 def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
@@ -46,17 +47,16 @@ def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
 
 def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
   module = SiamesePredictor(hidden, feature_dim)
-  z = jnp.zeros((2, feature_dim))
-  variables = module.init(rng, z, z)
+  variables = module.init(rng, jnp.zeros((2, 2, feature_dim)))
   return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
 
 
 def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask):
   """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
+  z = jnp.stack([z1, z2])
   module = SiamesePredictor(hidden, z1.shape[-1])
-  (p1, p2), updates = module.apply({"params": params, **extra}, z1, z2, mask,
-                                   mutable=["batch_stats"])
-  per_sample = negative_cosine(p1, z2) + negative_cosine(p2, z1)
+  p, updates = module.apply({"params": params, **extra}, z, mask, mutable=["batch_stats"])
+  per_sample = negative_cosine(p, z[::-1]).sum(axis=0)
   loss = scale * masked_mean(per_sample, mask)
   cos = -0.5 * masked_mean(per_sample, mask)
   return loss, ({"batch_stats": updates["batch_stats"]}, {"cosine": cos})
