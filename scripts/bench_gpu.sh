@@ -91,11 +91,11 @@ case "${1:-levers}" in
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
     # `git archive REV pvp_jax envs robots experiments | tar x -C .bench_base`), then of
     # this tree (with trace summaries), then this tree's training rows
-    TREE=${BASE_TREE:?set BASE_TREE} bench base_update 130 --config $OLI --num-envs ${N_OLI:-4096} \
-      --methods none,pvp --skip env,rollout,physics,train
-    bench oli_update 200 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
+    TREE=${BASE_TREE:?set BASE_TREE} bench base_update 160 --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods none,pvp,spr --skip env,rollout,physics,train
+    bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
       --skip env,rollout,physics,train --profile /tmp/traces
-    bench oli_train 220 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
+    bench oli_train 200 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)

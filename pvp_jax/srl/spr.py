@@ -89,20 +89,23 @@ class SPR(SRLMethod):
 
   def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
     seq_x, seq_a = batch["seq_x"], batch["seq_action"]
-    feature_dim = encode(encoder_params, seq_x[:1, 0]).shape[-1]
-    transition, projector, predictor = self._modules(feature_dim)
-    horizon = seq_a.shape[1]
-    keys = jax.random.split(rng, horizon + 1)
-    z = encode(encoder_params, self.augment(keys[0], seq_x[:, 0]))
-    per_step = []
-    for k in range(1, horizon + 1):
-      z = transition.apply(params["transition"], z, seq_a[:, k - 1])
-      y = predictor.apply(params["predictor"], projector.apply(params["projector"], z))
-      target = projector.apply(extra["target_projector"], encode(
-          extra["target_encoder"], self.augment(keys[k], seq_x[:, k])))
-      target = jax.lax.stop_gradient(target)
-      per_step.append(jnp.sum((_normalize(y) - _normalize(target)) ** 2, axis=-1))
-    per_sample = jnp.stack(per_step, axis=-1)
+    num_samples, horizon = seq_a.shape[:2]
+    k_online, k_target = jax.random.split(rng)
+    z = encode(encoder_params, self.augment(k_online, seq_x[:, 0]))
+    transition, projector, predictor = self._modules(z.shape[-1])
+    latents = []
+    for k in range(horizon):   # the latent rollout is sequential ...
+      z = transition.apply(params["transition"], z, seq_a[:, k])
+      latents.append(z)
+    # ... the projections and the K target steps are not: one call each over all steps
+    # (fewer, larger GPU kernels than one per step).
+    y = predictor.apply(params["predictor"],
+                        projector.apply(params["projector"], jnp.stack(latents, axis=1)))
+    future = seq_x[:, 1:].reshape((num_samples * horizon, seq_x.shape[-1]))
+    target = projector.apply(extra["target_projector"],
+                             encode(extra["target_encoder"], self.augment(k_target, future)))
+    target = jax.lax.stop_gradient(target).reshape(y.shape)
+    per_sample = jnp.sum((_normalize(y) - _normalize(target)) ** 2, axis=-1)   # [B, K]
     per_sample = per_sample.mean(-1) if self.average else per_sample.sum(-1)
     keep = mask * batch["seq_valid"].astype(mask.dtype)
     aux = {"valid_fraction": jnp.mean(batch["seq_valid"].astype(jnp.float32))}
