@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import ml_collections
 import numpy as np
+import optax
 from brax.envs.base import State as EnvState
 from brax.envs.base import Wrapper
 from brax.envs.wrappers import training as brax_training
@@ -520,8 +521,9 @@ class Trainer:
     srl_params = learner.srl.params if use_srl else None
     (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
         loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
-    grad_norm = _global_norm(grads)
-    finite = jnp.isfinite(total) & jnp.isfinite(grad_norm) & jnp.isfinite(_global_norm(srl_grads))
+    grad_norm = optax.tree.norm(grads)  # inf / nan when any gradient is: skip the update
+    finite = (jnp.isfinite(total) & jnp.isfinite(grad_norm)
+              & jnp.isfinite(optax.tree.norm(srl_grads)))
 
     lr = learner.lr
     if cfg.lr_schedule == "adaptive":
@@ -530,12 +532,13 @@ class Trainer:
     optimizer = ppo.make_optimizer(float(cfg.learning_rate), float(cfg.max_grad_norm))
     updates, opt_state = optimizer.update(grads, ppo.with_lr(learner.opt_state, lr),
                                           learner.params)
-    new = learner.replace(params=_apply(learner.params, updates), opt_state=opt_state, lr=lr)
+    new = learner.replace(params=optax.apply_updates(learner.params, updates),
+                          opt_state=opt_state, lr=lr)
     if use_srl:
       srl_optimizer = ppo.make_optimizer(float(cfg.learning_rate), None)
       srl_updates, srl_opt_state = srl_optimizer.update(
           srl_grads, ppo.with_lr(learner.srl_opt_state, lr), srl_params)
-      new_srl_params = _apply(srl_params, srl_updates)
+      new_srl_params = optax.apply_updates(srl_params, srl_updates)
       new_extra = self.method.post_update(extra, new_srl_params, new.params[self.encoder_key])
       new = new.replace(srl=SRLState(params=new_srl_params, extra=new_extra),
                         srl_opt_state=srl_opt_state)
@@ -574,9 +577,10 @@ class Trainer:
       del key
       loss, grads = jax.value_and_grad(functools.partial(tsd.distill_loss, self.student_net))(
           learner.student, proprio[idx], teacher_action[idx])
-      finite = jnp.isfinite(loss) & jnp.isfinite(_global_norm(grads))
+      finite = jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
       updates, opt_state = optimizer.update(grads, learner.student_opt_state, learner.student)
-      new = learner.replace(student=_apply(learner.student, updates), student_opt_state=opt_state)
+      new = learner.replace(student=optax.apply_updates(learner.student, updates),
+                            student_opt_state=opt_state)
       learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
       return learner, {"tsd/distill_loss": loss,
                        "learner/nonfinite_skips": 1.0 - finite.astype(jnp.float32)}
@@ -632,20 +636,6 @@ def shared_input_keys(method: SRLMethod, encoder_key: str) -> tuple[str, ...]:
     elif not method.next_step_privileged:
       keys.append("view_full")
   return tuple(keys)
-
-
-def _apply(params, updates):
-  return jax.tree.map(lambda p, u: p + u, params, updates)
-
-
-def _global_norm(tree) -> jax.Array:
-  """L2 norm of all leaves, over one flat vector (one reduction, not one per leaf). It
-  is non-finite when any element is, or when the squares overflow (|g| > ~1e19): either
-  way the update is skipped."""
-  leaves = jax.tree.leaves(tree)
-  if not leaves:
-    return jnp.zeros(())
-  return jnp.linalg.norm(jnp.concatenate([jnp.ravel(x) for x in leaves]))
 
 
 def _reduce_stats(stats: dict) -> dict:

@@ -43,5 +43,4 @@ def distill_loss(net: ActorCritic, params: dict, proprio: jax.Array,
 
 
 def make_student_optimizer(learning_rate: float, max_grad_norm: float):
-  return optax.flatten(optax.chain(optax.clip_by_global_norm(max_grad_norm),
-                                   optax.adam(learning_rate)))
+  return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(learning_rate))

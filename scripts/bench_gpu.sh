@@ -9,6 +9,7 @@
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
+#     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows)
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Compiles take 40-90 s a row, most of a call. The persistent compilation cache
@@ -72,9 +73,10 @@ case "${1:-levers}" in
   peer)  # alone; its physics-only numbers come first, its training number last
     peer 560
     ;;
-  g1_vs_peer)  # the G1 target in one call: ours (PPO+PvP first), then the peer
-    bench g1_8192 250 --config $G1 --num-envs ${N_G1:-8192} --methods pvp,none --skip env,rollout,update
-    peer 320
+  g1_vs_peer)  # the G1 target in one call: ours (PPO+PvP first), then the peer with what is
+    # left of PLAN_S seconds (the device call's limit less the wheel install)
+    bench g1_8192 ${G1_S:-250} --config $G1 --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} --skip env,rollout,update
+    peer $(( ${PLAN_S:-570} - SECONDS ))
     ;;
   learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
     # per method with a trace summary per row (where the SRL time goes), then bf16
@@ -95,6 +97,10 @@ case "${1:-levers}" in
       --methods none,pvp,spr --skip env,rollout,physics,train
     bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
       --skip env,rollout,physics,train --profile /tmp/traces
+    if [ -n "${EXTRA_TREE:-}" ]; then  # a third tree, e.g. this one with one change made or undone
+      TREE=$EXTRA_TREE bench extra_update 110 --config $OLI --num-envs ${N_OLI:-4096} \
+        --methods none,pvp --skip env,rollout,physics,train
+    fi
     bench oli_train 200 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
