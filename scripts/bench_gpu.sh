@@ -76,7 +76,8 @@ case "${1:-levers}" in
   g1_vs_peer)  # the G1 target in one call: ours (PPO+PvP first), then the peer with what is
     # left of PLAN_S seconds (the device call's limit less the wheel install)
     bench g1_8192 ${G1_S:-250} --config $G1 --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} --skip env,rollout,update
-    peer $(( ${PLAN_S:-570} - SECONDS ))
+    left=$(( ${PLAN_S:-570} - SECONDS ))
+    if [ "$left" -gt 60 ]; then peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
     ;;
   learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
     # per method with a trace summary per row (where the SRL time goes), then bf16
