@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -144,6 +145,15 @@ def remove_self_collision_pairs(scene: mujoco.MjSpec) -> None:
       scene.delete(pair)
 
 
+def remove_unread_sensors(scene: mujoco.MjSpec, read: Sequence[str]) -> None:
+  """Deletes the sensors the task does not read, in place. MJX evaluates every sensor at
+  every substep, and an accelerometer alone adds a full RNE pass (rne_postconstraint):
+  Oli physics-only +15% on the CPU without it, the same trajectory."""
+  for sensor in list(scene.sensors):
+    if sensor.name not in read:
+      scene.delete(sensor)
+
+
 def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDict) -> None:
   """Timestep and solver settings of the task config, on the MuJoCo model (so the MJX
   model and a MuJoCo C reference built from it agree)."""
@@ -155,6 +165,11 @@ def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDi
     mj_model.opt.ls_iterations = ph.ls_iterations
   mj_model.opt.cone = PHYSICS_CONES[ph.cone]
   mj_model.opt.jacobian = resolve_jacobian(ph.jacobian, jax.default_backend())
+  if not mj_model.dof_damping.any():
+    # MuJoCo C skips Euler's implicit damping when no DoF is damped; MJX 3.17 does not
+    # (one more mass-matrix factorisation and solve per substep, same result up to
+    # rounding), so it is switched off here: Oli physics-only +3-5% on the CPU.
+    mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
 
 
 # --------------------------------------------------------------------- validation
@@ -312,6 +327,7 @@ class VelocityEnv(brax_base.Env):
 
     self._terrain = terrain.generate(cfg.terrain) if cfg.terrain.enabled else None
     scene = mujoco.MjSpec.from_file(str(spec.xml_path))
+    remove_unread_sensors(scene, (spec.gyro_sensor, *spec.foot_contact_sensors))
     if not cfg.physics.self_collisions:
       remove_self_collision_pairs(scene)
     if self._terrain is None:

@@ -10,6 +10,7 @@
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows)
+#   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Compiles take 40-90 s a row, most of a call. The persistent compilation cache
@@ -107,9 +108,21 @@ case "${1:-levers}" in
     bench oli_train 200 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
+  physics_ab)  # physics-only of the tree BASE_TREE and of this one (Oli 4096, G1 8192), then
+    # this tree's Oli training rows: a change to the simulated model, measured in one call
+    for robot in "oli $OLI ${N_OLI:-4096}" "g1 $G1 ${N_G1:-8192}"; do
+      set -- $robot
+      TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$1 80 --config $2 --num-envs $3 \
+        --methods '' --skip env,rollout,update
+      bench physics_$1 80 --config $2 --num-envs $3 --methods '' --skip env,rollout,update
+    done
+    bench oli_train 230 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
+      --skip env,rollout,physics,update
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
-  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab | methods)"; exit 2 ;;
+  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
+       "physics_ab | methods)"; exit 2 ;;
 esac

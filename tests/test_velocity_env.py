@@ -479,6 +479,17 @@ def test_physics_options_reach_the_model():
   assert velocity.resolve_jacobian("dense", "cpu") == mujoco.mjtJacobian.mjJAC_DENSE
   with pytest.raises(TypeError, match=r"physics\.self_collisions' got 'no'"):
     envs.make(OLI, physics=dict(self_collisions="no"))
+  # only the sensors the task reads are simulated (MJX evaluates all at every substep)
+  assert [default.sensor(i).name for i in range(default.nsensor)] == [
+      "imu_gyro", "left_foot_contact", "right_foot_contact"]
+  # Euler's implicit damping: off where no DoF is damped (as MuJoCo C skips it), else kept
+  eulerdamp = mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+  assert default.opt.disableflags & eulerdamp
+  damped = mujoco.MjModel.from_xml_string(
+      '<mujoco><worldbody><body><joint damping="0.1"/><geom size="0.1"/></body>'
+      '</worldbody></mujoco>')
+  velocity.apply_physics_options(damped, envs.default_config(OLI))
+  assert not damped.opt.disableflags & eulerdamp
 
 
 # ------------------------------------------------------------------ every task
