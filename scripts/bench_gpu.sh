@@ -109,12 +109,13 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   physics_ab)  # physics-only of the tree BASE_TREE and of this one (Oli 4096, G1 8192), then
-    # this tree's Oli training rows: a change to the simulated model, measured in one call
-    for robot in "oli $OLI ${N_OLI:-4096}" "g1 $G1 ${N_G1:-8192}"; do
-      set -- $robot
-      TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$1 80 --config $2 --num-envs $3 \
+    # this tree's Oli training rows: a change to the simulated model, measured in one call.
+    # AB_ROBOTS='oli' drops the G1 pair (160 s) for a shorter call.
+    for robot in ${AB_ROBOTS:-oli g1}; do
+      case $robot in oli) set -- $OLI ${N_OLI:-4096} ;; *) set -- $G1 ${N_G1:-8192} ;; esac
+      TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$robot 80 --config $1 --num-envs $2 \
         --methods '' --skip env,rollout,update
-      bench physics_$1 80 --config $2 --num-envs $3 --methods '' --skip env,rollout,update
+      bench physics_$robot 80 --config $1 --num-envs $2 --methods '' --skip env,rollout,update
     done
     bench oli_train 230 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
