@@ -259,7 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   rows = []
   result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
-            "jax": jax.__version__, "config": args.config, "overrides": overrides,
+            "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "config": args.config, "overrides": overrides,
             "actions": args.actions, "variants": dict(variants),
             "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
   for (name, extra), num_envs in itertools.product(variants, env_counts):

@@ -11,6 +11,8 @@
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
+#   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh flags_ab  # Oli: physics
+#     before/after, then XLA_LEVER (process-wide XLA flags) against the default
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Compiles take 40-90 s a row, most of a call. The persistent compilation cache
@@ -120,10 +122,26 @@ case "${1:-levers}" in
     bench oli_train 230 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
+  flags_ab)  # Oli 4096 in one call: physics-only of BASE_TREE and of this tree, this
+    # tree's training rows, then the same with XLA_LEVER, one process per flag setting
+    # (default: while loops and conditionals run as CUDA graphs instead of one host-driven
+    # launch per kernel and per loop iteration).
+    lever=${XLA_LEVER:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}
+    n=${N_OLI:-4096}
+    TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_oli 80 --config $OLI --num-envs $n \
+      --methods '' --skip env,rollout,update
+    bench physics_oli 80 --config $OLI --num-envs $n --methods '' --skip env,rollout,update
+    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench physics_oli_lever 80 --config $OLI --num-envs $n \
+      --methods '' --skip env,rollout,update
+    bench oli_train 200 --config $OLI --num-envs $n --methods pvp,none \
+      --skip env,rollout,physics,update
+    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI --num-envs $n \
+      --methods pvp --skip env,rollout,physics,update
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | methods)"; exit 2 ;;
+       "physics_ab | flags_ab | methods)"; exit 2 ;;
 esac
