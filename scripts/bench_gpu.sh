@@ -15,12 +15,14 @@
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
-# Compiles take 40-90 s a row, most of a call. The persistent compilation cache
+# A device call returns at most 8 files: each step writes its JSON, all steps log to
+# $OUT/bench.log (the peer to $OUT/peer.log).
+# Compiles take 25-90 s a row, most of a call. The persistent compilation cache
 # (JAX_COMPILATION_CACHE_DIR, default /tmp/jaxcache) is seeded from .jaxcache/jaxcache.tgz.*
-# when carried, and packed into $OUT/jaxcache.tgz.00, .01 at the end (15 MiB parts: a
-# returned file may have 16 MiB; more than 2 parts would not travel back with the wheels).
-# Copy the parts into .jaxcache/ (git-ignored) and carry .jaxcache with the next call.
-# Its entries hold per card kind, JAX version and program.
+# when carried; with PACK_CACHE=1 it is packed into $OUT/jaxcache.tgz.00, .01 at the end
+# (15 MiB parts: a returned file may have 16 MiB; more than 2 parts would not travel back
+# with the wheels). Copy the parts into .jaxcache/ (git-ignored) and carry .jaxcache with
+# the next call. Its entries hold per card kind, JAX version and program.
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
@@ -35,13 +37,14 @@ bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   echo "=== $name ($(date +%T))"
   (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 \
      --out "$dest/$name.json" "$@" 2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' \
-     | tee "$dest/$name.log")
+     | tee -a "$dest/bench.log")
 }
 peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO. Brax's training/sps excludes its
-  # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 3 epochs of
-  # 1M steps, the first one includes the training compile, the later ones give the rate.
+  # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 5 epochs of
+  # 1M steps: the first includes the training compile and the second was still slow on
+  # 2026-12-16 (58k vs 98k), so the last three give the rate.
   echo "=== peer ($(date +%T))"
-  (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-3000000} NUM_EVALS=4 RUN_EVALS=0 BATCHES=8192 \
+  (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
      | grep -v -i 'warp\|warnings.warn' | tee peer.log | tail -3)
 }
@@ -57,7 +60,7 @@ pack_cache() {
     echo "compilation cache over 30 MiB: not returned"; rm -f "$out"/jaxcache.tgz.*
   fi
 }
-trap pack_cache EXIT
+[ "${PACK_CACHE:-0}" = 1 ] && trap pack_cache EXIT
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
