@@ -13,6 +13,7 @@
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh flags_ab  # Oli: physics
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
+#   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy at the peer's caps
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # A device call returns at most 8 files: each step writes its JSON, all steps log to
@@ -141,10 +142,23 @@ case "${1:-levers}" in
     XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI --num-envs $n \
       --methods pvp --skip env,rollout,physics,update
     ;;
+  g1_policy)  # a G1 PPO+PvP policy at the peer's solver caps (3 / 5 iterations) for the
+    # 1 kHz check on the CPU (`python -m pvp_jax.evaluate --physics both`): TRAIN_S s of the
+    # training CLI, then its policy, configs and metrics in $OUT/g1_pvp/ (the checkpoints
+    # hold 8192 env states, too large to come back).
+    run=/tmp/g1_pvp
+    echo "=== train $run ($(date +%T))"
+    timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --config $G1 --workdir $run --no_progress \
+      --config.srl.method=pvp --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False \
+      --config.log.every=10 --config.checkpoint.every=20 --config.checkpoint.keep=1 \
+      --config.env.overrides.physics.iterations=3 --config.env.overrides.physics.ls_iterations=5 \
+      ${TRAIN_ARGS:-} 2>&1 | grep -v -i 'warp\|warnings.warn' | tail -5
+    mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | methods)"; exit 2 ;;
+       "physics_ab | flags_ab | g1_policy | methods)"; exit 2 ;;
 esac
