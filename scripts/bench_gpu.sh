@@ -102,7 +102,7 @@ case "${1:-levers}" in
   learner_ab)  # the learner before and after a change, in one call: update-only rows of
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
     # `git archive REV pvp_jax envs robots experiments | tar x -C .bench_base`), then of
-    # this tree (with trace summaries), then this tree's training rows
+    # this tree (with trace summaries); update-only rows predict the training cost
     TREE=${BASE_TREE:?set BASE_TREE} bench base_update 160 --config $OLI --num-envs ${N_OLI:-4096} \
       --methods none,pvp,spr --skip env,rollout,physics,train
     bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
@@ -111,8 +111,6 @@ case "${1:-levers}" in
       TREE=$EXTRA_TREE bench extra_update 110 --config $OLI --num-envs ${N_OLI:-4096} \
         --methods none,pvp --skip env,rollout,physics,train
     fi
-    bench oli_train 200 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
-      --skip env,rollout,physics,update
     ;;
   physics_ab)  # physics-only of the tree BASE_TREE and of this one (Oli 4096, G1 8192), then
     # this tree's Oli training rows: a change to the simulated model, measured in one call.
