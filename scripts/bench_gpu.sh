@@ -13,6 +13,7 @@
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh flags_ab  # Oli: physics
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
+#   OUT=results bash scripts/bench_gpu.sh g1_levers  # G1 8192 physics levers
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy at the peer's caps
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
@@ -140,6 +141,14 @@ case "${1:-levers}" in
     XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI --num-envs $n \
       --methods pvp --skip env,rollout,physics,update
     ;;
+  g1_levers)  # G1 8192 physics-only, one process: the default caps, the peer's caps, then
+    # levers on top of the peer's caps (floor pairs only; 2 / 4 iterations), same 10 substeps
+    peer_caps="$P.iterations=3 $P.ls_iterations=5"
+    bench g1_physics_levers 300 --config $G1 --num-envs ${N_G1:-8192} --methods '' \
+      --skip env,rollout,update --variant "default" --variant "peer_caps $peer_caps" \
+      --variant "peer_caps_noself $peer_caps $P.self_collisions=False" \
+      --variant "it2 $P.iterations=2 $P.ls_iterations=4"
+    ;;
   g1_policy)  # a G1 PPO+PvP policy at the peer's solver caps (3 / 5 iterations) for the
     # 1 kHz check on the CPU (`python -m pvp_jax.evaluate --physics both`): TRAIN_S s of the
     # training CLI, then its policy, configs and metrics in $OUT/g1_pvp/ (the checkpoints
@@ -158,5 +167,5 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | g1_policy | methods)"; exit 2 ;;
+       "physics_ab | flags_ab | g1_levers | g1_policy | methods)"; exit 2 ;;
 esac
