@@ -33,6 +33,8 @@ OLI=experiments/velocity.py
 G1=experiments/g1_velocity.py
 P=env.overrides.physics
 ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the robot files'
+PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
+PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   local name=$1 limit=$2 dest; shift 2
   dest=$(realpath "$out")
@@ -119,8 +121,8 @@ case "${1:-levers}" in
     for robot in ${AB_ROBOTS:-oli g1}; do
       case $robot in oli) set -- $OLI ${N_OLI:-4096} ;; *) set -- $G1 ${N_G1:-8192} ;; esac
       TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$robot 80 --config $1 --num-envs $2 \
-        --methods '' --skip env,rollout,update
-      bench physics_$robot 80 --config $1 --num-envs $2 --methods '' --skip env,rollout,update
+        $PHYSICS_ONLY
+      bench physics_$robot 80 --config $1 --num-envs $2 $PHYSICS_ONLY
     done
     bench oli_train 230 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
@@ -132,10 +134,10 @@ case "${1:-levers}" in
     lever=${XLA_LEVER:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}
     n=${N_OLI:-4096}
     TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_oli 80 --config $OLI --num-envs $n \
-      --methods '' --skip env,rollout,update
-    bench physics_oli 80 --config $OLI --num-envs $n --methods '' --skip env,rollout,update
+      $PHYSICS_ONLY
+    bench physics_oli 80 --config $OLI --num-envs $n $PHYSICS_ONLY
     XLA_FLAGS="${XLA_FLAGS:-} $lever" bench physics_oli_lever 80 --config $OLI --num-envs $n \
-      --methods '' --skip env,rollout,update
+      $PHYSICS_ONLY
     bench oli_train 200 --config $OLI --num-envs $n --methods pvp,none \
       --skip env,rollout,physics,update
     XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI --num-envs $n \
@@ -143,10 +145,9 @@ case "${1:-levers}" in
     ;;
   g1_levers)  # G1 8192 physics-only, one process: the default caps, the peer's caps, then
     # levers on top of the peer's caps (floor pairs only; 2 / 4 iterations), same 10 substeps
-    peer_caps="$P.iterations=3 $P.ls_iterations=5"
-    bench g1_physics_levers 300 --config $G1 --num-envs ${N_G1:-8192} --methods '' \
-      --skip env,rollout,update --variant "default" --variant "peer_caps $peer_caps" \
-      --variant "peer_caps_noself $peer_caps $P.self_collisions=False" \
+    bench g1_physics_levers 300 --config $G1 --num-envs ${N_G1:-8192} $PHYSICS_ONLY \
+      --variant "default" --variant "peer_caps $PEER_CAPS" \
+      --variant "peer_caps_noself $PEER_CAPS $P.self_collisions=False" \
       --variant "it2 $P.iterations=2 $P.ls_iterations=4"
     ;;
   g1_policy)  # a G1 PPO+PvP policy at the peer's solver caps (3 / 5 iterations) for the
@@ -158,8 +159,7 @@ case "${1:-levers}" in
     timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --config $G1 --workdir $run --no_progress \
       --config.srl.method=pvp --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False \
       --config.log.every=10 --config.checkpoint.every=20 --config.checkpoint.keep=1 \
-      --config.env.overrides.physics.iterations=3 --config.env.overrides.physics.ls_iterations=5 \
-      ${TRAIN_ARGS:-} 2>&1 | grep -v -i 'warp\|warnings.warn' | tail -5
+      $(printf -- '--config.%s ' $PEER_CAPS) ${TRAIN_ARGS:-} 2>&1 | grep -v -i 'warp\|warnings.warn' | tail -5
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
