@@ -15,7 +15,7 @@
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
 #   OUT=results bash scripts/bench_gpu.sh align_ab  # Oli: learner with / without padded GEMMs
 #   OUT=results bash scripts/bench_gpu.sh g1_levers  # G1 8192 physics levers
-#   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy at the peer's caps
+#   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # A device call returns at most 8 files: each step writes its JSON, all steps log to
@@ -159,16 +159,23 @@ case "${1:-levers}" in
     bench oli_train ${ALIGN_TRAIN_S:-200} --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
-  g1_policy)  # a G1 PPO+PvP policy at the peer's solver caps (3 / 5 iterations) for the
-    # 1 kHz check on the CPU (`python -m pvp_jax.evaluate --physics both`): TRAIN_S s of the
-    # training CLI, then its policy, configs and metrics in $OUT/g1_pvp/ (the checkpoints
-    # hold 8192 env states, too large to come back).
+  g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
+    # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI at G1_CAPS (default
+    # the peer's solver caps, 3 / 5 iterations), then its policy, configs and metrics in
+    # $OUT/g1_pvp/ (the checkpoints hold 8192 env states, too large to come back).
+    # RESUME=1 continues the run of an earlier call on the same warm machine.
     run=/tmp/g1_pvp
     echo "=== train $run ($(date +%T))"
-    timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --config $G1 --workdir $run --no_progress \
-      --config.srl.method=pvp --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False \
-      --config.log.every=10 --config.checkpoint.every=20 --config.checkpoint.keep=1 \
-      $(printf -- '--config.%s ' $PEER_CAPS) ${TRAIN_ARGS:-} 2>&1 | grep -v -i 'warp\|warnings.warn' | tail -5
+    if [ "${RESUME:-0}" = 1 ] && [ -e $run/config.json ]; then
+      timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --resume $run --no_progress 2>&1 \
+        | grep -v -i 'warp\|warnings.warn' | tail -5
+    else
+      timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --config $G1 --workdir $run --no_progress \
+        --config.srl.method=pvp --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False \
+        --config.log.every=10 --config.checkpoint.every=20 --config.checkpoint.keep=1 \
+        $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} 2>&1 \
+        | grep -v -i 'warp\|warnings.warn' | tail -5
+    fi
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
