@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 Params = Any
 
@@ -43,8 +44,23 @@ def aligned_dot_general(align: int):
   return dot_general
 
 
+def _take(a: jax.Array, cols: Sequence[int], axis: int) -> jax.Array:
+  """a's entries `cols` on `axis`; a slice when they are contiguous (no gather, and the
+  gradient is a pad instead of a scatter)."""
+  lo = cols[0]
+  if tuple(cols) == tuple(range(lo, lo + len(cols))):
+    return jax.lax.slice_in_dim(a, lo, lo + len(cols), axis=axis)
+  return jnp.take(a, np.asarray(cols), axis=axis)
+
+
 class MLP(nn.Module):
-  """Dense layers with ELU between them (and after the last if `activate_final`)."""
+  """Dense layers with ELU between them (and after the last if `activate_final`).
+
+  With `views` (slot views of x: objects with `cols` and `values`, e.g. srl.SlotView;
+  their x is this x) it returns (z, [z_view, ...]). A view differs from x only in
+  columns cols, so its first-layer pre-activation is x's plus
+  (values - x[..., cols]) @ W[cols]: the [B, D] x [D, H] product and its weight
+  gradient are computed once for x and all views; the later layers run per view."""
 
   features: Sequence[int]
   activate_final: bool = False
@@ -52,13 +68,25 @@ class MLP(nn.Module):
   matmul_align: int = 1         # see aligned_dot_general; 1 = plain matmuls
 
   @nn.compact
-  def __call__(self, x):
+  def __call__(self, x, views=None):
     dot_general = aligned_dot_general(self.matmul_align)
+    hs = [x]
     for i, size in enumerate(self.features):
-      x = nn.Dense(size, dtype=self.dtype, dot_general=dot_general, name=f"dense_{i}")(x)
+      dense = nn.Dense(size, dtype=self.dtype, dot_general=dot_general, name=f"dense_{i}")
+      hs = [dense(h) for h in hs]
+      if i == 0 and views:
+        kernel = dense.variables["params"]["kernel"]
+        hs += [hs[0] + self._slot_delta(x, kernel, v, dot_general) for v in views]
       if i < len(self.features) - 1 or self.activate_final:
-        x = nn.elu(x)
-    return x.astype(jnp.float32)
+        hs = [nn.elu(h) for h in hs]
+    zs = [h.astype(jnp.float32) for h in hs]
+    return zs[0] if views is None else (zs[0], zs[1:])
+
+  def _slot_delta(self, x, kernel, view, dot_general):
+    """(values - x[..., cols]) @ kernel[cols] in the compute dtype."""
+    diff = (view.values - _take(x, view.cols, -1)).astype(self.dtype)
+    rows = _take(kernel, view.cols, 0).astype(self.dtype)
+    return (dot_general or jax.lax.dot_general)(diff, rows, (((diff.ndim - 1,), (0,)), ((), ())))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,6 +140,12 @@ class ActorCritic:
   def encode(self, name: str, encoder_params: Params, x: jax.Array) -> jax.Array:
     """Features of encoder `name` ('policy_encoder' | 'value_encoder')."""
     return self.modules[name].apply(encoder_params, x)
+
+  def encode_with_views(self, name: str, encoder_params: Params, x: jax.Array,
+                        views: Sequence[Any]) -> tuple[jax.Array, list[jax.Array]]:
+    """(features of x, [features of each view]) for slot views of x (srl.SlotView) in
+    one pass that shares x's first-layer product with the views (see MLP)."""
+    return self.modules[name].apply(encoder_params, x, tuple(views))
 
   def policy_head(self, params: Params, z: jax.Array) -> jax.Array:
     """Action mean from policy-encoder features (the PPO loss shares them with SRL)."""

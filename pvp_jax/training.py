@@ -43,7 +43,7 @@ from pvp_jax import ppo, tsd
 from pvp_jax.config import validate, with_method_defaults
 from pvp_jax.gae import bootstrap_timeouts, compute_gae
 from pvp_jax.networks import ActorCritic, make_actor_critic
-from pvp_jax.srl import SRLDims, SRLMethod, SRLState, make_method
+from pvp_jax.srl import SlotView, SRLDims, SRLMethod, SRLState, make_method
 from pvp_jax.srl.pvp import privileged_indices
 from pvp_jax.srl.spr import window_valid
 
@@ -147,6 +147,14 @@ class Trainer:
   def pvp_slot_size(self) -> int:
     """Zeros appended to the proprio input of the actor (PvP on the policy encoder)."""
     return len(self.pvp_indices) if self.pvp_policy_slot else 0
+
+  @property
+  def pvp_columns(self) -> tuple[int, ...]:
+    """The columns of the SRL target encoder's input that hold PvP's privileged part:
+    the actor input's trailing slot, or pvp_indices of the privileged state."""
+    if self.pvp_policy_slot:
+      return tuple(range(self.proprio_dim, self.proprio_dim + len(self.pvp_indices)))
+    return tuple(int(i) for i in self.pvp_indices)
 
   @property
   def encoder_key(self) -> str:
@@ -448,20 +456,15 @@ class Trainer:
   def _srl_data(self, nobs, encoder_input, traj, next_nobs) -> dict:
     """Per-rollout SRL inputs [T, N, ...] (the minibatch gathers from them); encoder_input
     is the target encoder's PPO input [T, N, D]. Inputs equal to it are not stored for
-    the minibatch (see shared_input_keys); SPR's windows gather from it."""
+    the minibatch (see shared_input_keys); SPR's windows gather from it. PvP's other
+    views differ from it only in the slot: only the slot's values [T, N, k] are stored."""
     data = {}
-    if self.method.name == "pvp":
+    if self.method.name == "pvp" and "view_full" not in shared_input_keys(
+        self.method, self.encoder_key):
       # Same-time pairing by default; the reference code's o_t with priv_{t+1} on option.
       priv_source = (next_nobs["privileged_state"] if self.method.next_step_privileged
                      else nobs["privileged_state"])
-      part = priv_source[..., self.pvp_indices]
-      if self.encoder_key == "policy_encoder":
-        data["view_full"] = jnp.concatenate([nobs["state"], part], axis=-1)
-      else:
-        priv = nobs["privileged_state"]
-        if self.method.next_step_privileged:
-          data["view_full"] = priv.at[..., self.pvp_indices].set(part)
-        data["view_masked"] = priv.at[..., self.pvp_indices].set(0.0)
+      data["privileged_part"] = priv_source[..., self.pvp_indices]
     if self.method.sequence_horizon:   # SPR's windows over x and action
       data.update(x=encoder_input, action=traj["action"], done=traj["done"],
                   valid=window_valid(traj["done"], self.method.sequence_horizon))
@@ -469,16 +472,19 @@ class Trainer:
 
   def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:
     """The method's minibatch. Keys equal to the encoder's PPO input get that very
-    array, so `_srl_encode` can hand the method the PPO forward's features."""
+    array, PvP's other views SlotViews of it (the slot replaced by the privileged part
+    or by zeros), so `_srl_encode` can hand the method features of the PPO forward."""
     horizon = self.method.sequence_horizon
     t, n = idx // num_envs, idx % num_envs
     shared = shared_input_keys(self.method, self.encoder_key)
-    batch = {}
-    for key in self.method.batch_keys:
-      if key in shared:
-        batch[key] = encoder_input
-      elif key in ("view_full", "view_masked"):
-        batch[key] = srl_data[key][t, n]
+    batch = {key: encoder_input for key in self.method.batch_keys if key in shared}
+    if self.method.name == "pvp":
+      cols = self.pvp_columns
+      if "view_full" not in shared:
+        batch["view_full"] = SlotView(encoder_input, srl_data["privileged_part"][t, n], cols)
+      if "view_masked" not in shared:
+        batch["view_masked"] = SlotView(
+            encoder_input, jnp.zeros(idx.shape + (len(cols),), encoder_input.dtype), cols)
     if horizon:
       num_steps = srl_data["done"].shape[0]
       ts = jnp.clip(t[:, None] + jnp.arange(horizon + 1)[None], 0, num_steps - 1)
@@ -493,32 +499,15 @@ class Trainer:
     batch = jax.tree.map(lambda x: x[idx], samples)
     use_srl = srl_on and self.method is not None
     k_mask, k_srl = jax.random.split(key)
-    inputs = {"policy_encoder": batch.actor_obs, "value_encoder": batch.critic_obs}
-    srl_batch = (self._srl_batch(srl_data, inputs[self.encoder_key], idx, num_envs)
-                 if use_srl else None)
+    srl_batch = (self._srl_batch(srl_data, _encoder_inputs(batch)[self.encoder_key], idx,
+                                 num_envs) if use_srl else None)
     keep_prob = float(self.config.srl.data_proportion)
     # A constant mask at p = 1 lets XLA drop the RNG and the masking from the graph.
     mask = (jnp.ones(idx.shape) if keep_prob >= 1.0 else
             jax.random.bernoulli(k_mask, keep_prob, idx.shape).astype(jnp.float32))
-
-    def loss_fn(params, srl_params):
-      features = {k: self.net.encode(k, params[k], x) for k, x in inputs.items()}
-      mean = self.net.policy_head(params, features["policy_encoder"])
-      value = self.net.value_head(params, features["value_encoder"])
-      losses = ppo.ppo_losses(mean, params["log_std"], value, batch, float(cfg.clip_eps),
-                              float(cfg.value_clip))
-      total = ppo.ppo_total_loss(losses, float(cfg.value_coef), float(cfg.entropy_coef))
-      extra, aux = None, {}
-      srl_loss = jnp.zeros(())
-      if use_srl:
-        name = self.encoder_key
-        encode = self._srl_encode(params[name], inputs[name], features[name])
-        srl_loss, (extra, aux) = self.method.loss(
-            srl_params, learner.srl.extra, encode, params[name], srl_batch, k_srl, mask)
-        total = total + float(self.config.srl.coef) * srl_loss
-      return total, (losses, srl_loss, extra, aux)
-
     srl_params = learner.srl.params if use_srl else None
+    loss_fn = functools.partial(self._loss, srl_extra=learner.srl.extra if use_srl else None,
+                                batch=batch, srl_batch=srl_batch, rng=k_srl, mask=mask)
     (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
         loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
     grad_norm = optax.tree.norm(grads)  # inf / nan when any gradient is: skip the update
@@ -554,13 +543,48 @@ class Trainer:
       stats.update({f"srl/{k}": v for k, v in aux.items()})
     return learner, stats
 
-  def _srl_encode(self, encoder_params, ppo_input, ppo_features) -> Callable:
-    """The SRL target encoder. On the online params and the PPO input of that encoder
-    (the same objects, see `_srl_batch`) it returns the PPO forward's features: the
-    encoder then runs and backpropagates once for both losses instead of twice."""
+  def _loss(self, params, srl_params, srl_extra, batch: ppo.PPOBatch, srl_batch, rng, mask):
+    """PPO loss of a minibatch, plus coef * SRL loss unless srl_batch is None (built by
+    `_srl_batch` from this `batch`). Returns (total, (ppo losses, srl loss, SRL extra,
+    SRL aux)). The target encoder's PPO forward also gives the SlotViews' features."""
+    cfg = self.config.ppo
+    name = self.encoder_key
+    inputs = _encoder_inputs(batch)
+    views = [v for v in (srl_batch or {}).values() if isinstance(v, SlotView)]
+    features, view_features = {}, []
+    for k, x in inputs.items():
+      if k == name and views:   # one pass for the PPO input and the SRL views
+        features[k], view_features = self.net.encode_with_views(k, params[k], x, views)
+      else:
+        features[k] = self.net.encode(k, params[k], x)
+    mean = self.net.policy_head(params, features["policy_encoder"])
+    value = self.net.value_head(params, features["value_encoder"])
+    losses = ppo.ppo_losses(mean, params["log_std"], value, batch, float(cfg.clip_eps),
+                            float(cfg.value_clip))
+    total = ppo.ppo_total_loss(losses, float(cfg.value_coef), float(cfg.entropy_coef))
+    extra, aux = None, {}
+    srl_loss = jnp.zeros(())
+    if srl_batch is not None:
+      encode = self._srl_encode(params[name], [(inputs[name], features[name]),
+                                               *zip(views, view_features)])
+      srl_loss, (extra, aux) = self.method.loss(
+          srl_params, srl_extra, encode, params[name], srl_batch, rng, mask)
+      total = total + float(self.config.srl.coef) * srl_loss
+    return total, (losses, srl_loss, extra, aux)
+
+  def _srl_encode(self, encoder_params, known) -> Callable:
+    """The SRL target encoder. On the online params and an input of `known` ((input,
+    features) pairs of the PPO forward: its PPO input and SlotViews of it, the same
+    objects as in `_srl_batch`) it returns those features: the encoder then runs and
+    backpropagates once for both losses instead of once per input. Other calls (other
+    params, other inputs) encode the materialised input."""
     def encode(params, x):
-      if params is encoder_params and x is ppo_input:
-        return ppo_features
+      if params is encoder_params:
+        for key, features in known:
+          if x is key:
+            return features
+      if isinstance(x, SlotView):
+        x = x.materialize()
       return self.net.encode(self.encoder_key, params, x)
     return encode
 
@@ -628,7 +652,8 @@ class Trainer:
 
 def shared_input_keys(method: SRLMethod, encoder_key: str) -> tuple[str, ...]:
   """SRL batch keys whose value is the target encoder's PPO input: 'x' always, PvP's
-  masked view [o ; 0] for the policy encoder, its full view s_t for the value encoder."""
+  masked view [o ; 0] for the policy encoder, its full view s_t for the value encoder
+  (same-step pairing). PvP's other views are SlotViews of it (see `_srl_batch`)."""
   keys = ["x"]
   if method.name == "pvp":
     if encoder_key == "policy_encoder":
@@ -636,6 +661,12 @@ def shared_input_keys(method: SRLMethod, encoder_key: str) -> tuple[str, ...]:
     elif not method.next_step_privileged:
       keys.append("view_full")
   return tuple(keys)
+
+
+def _encoder_inputs(batch: ppo.PPOBatch) -> dict:
+  """The minibatch's encoder inputs by encoder name (the batch's own arrays: the SRL
+  batch refers to them by identity)."""
+  return {"policy_encoder": batch.actor_obs, "value_encoder": batch.critic_obs}
 
 
 def _reduce_stats(stats: dict) -> dict:

@@ -10,9 +10,10 @@ import numpy as np
 import optax
 import pytest
 
+from pvp_jax import ppo, training
 from pvp_jax.config import tiny_config
 from pvp_jax.networks import MLP, ActorCritic
-from pvp_jax.srl import SRLDims, make_method
+from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
 from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
 from pvp_jax.srl.spr import window_valid
@@ -293,39 +294,144 @@ def test_augmentations():
   assert aug.identity()(None, x) is x
 
 
-@pytest.mark.parametrize("next_step", [False, True])
-def test_pvp_views_pair_the_privileged_part_by_term_name(next_step):
+@pytest.mark.parametrize("align,dtype,tol", [(1, "float32", 1e-5), (8, "float32", 1e-5),
+                                             (8, "bfloat16", 3e-2)])
+def test_encoder_views_reuse_the_first_layer_product(align, dtype, tol):
+  """encode_with_views: the features of slot views of x, computed from x's first-layer
+  product, and their gradients equal `encode` of the materialised views."""
+  net = ActorCritic(actor_dim=13, critic_dim=13, action_dim=2, policy_encoder_sizes=(16, 12, 8),
+                    compute_dtype=dtype, matmul_align=align)
+  params = net.init(jax.random.PRNGKey(0))["policy_encoder"]
+  k = jax.random.split(jax.random.PRNGKey(1), 5)
+  x = jax.random.normal(k[0], (32, 13))
+  views = (SlotView(x, jax.random.normal(k[1], (32, 3)), (10, 11, 12)),  # trailing slot
+           SlotView(x, jnp.zeros((32, 3)), (2, 3, 4)),                    # zeroed slot
+           SlotView(x, jax.random.normal(k[2], (32, 2)), (7, 1)))         # scattered
+  full = views[2].materialize()
+  np.testing.assert_array_equal(full[:, [7, 1]], views[2].values)
+  np.testing.assert_array_equal(np.delete(full, [1, 7], axis=1), np.delete(x, [1, 7], axis=1))
+  weights = jax.random.normal(k[3], (4, 32, 8))
+
+  def fused(p):
+    z, zs = net.encode_with_views("policy_encoder", p, x, views)
+    return jnp.stack([z, *zs])
+
+  def plain(p):
+    return jnp.stack([net.encode("policy_encoder", p, v) for v in
+                      (x, *(v.materialize() for v in views))])
+
+  scale = float(jnp.abs(plain(params)).max())
+  np.testing.assert_allclose(fused(params), plain(params), rtol=tol, atol=tol * scale)
+  grads = [jax.grad(lambda p, f=f: jnp.sum(weights * f(p)))(params) for f in (fused, plain)]
+  for a, b in zip(*map(jax.tree.leaves, grads)):
+    np.testing.assert_allclose(a, b, rtol=tol, atol=tol * float(jnp.abs(b).max()))
+
+
+@pytest.mark.parametrize("target,next_step", [("policy", False), ("policy", True),
+                                              ("value", False), ("value", True)])
+def test_pvp_views_and_loss_in_the_trainer(target, next_step):
+  """The views pair the privileged part by term name (s_t or s_{t+1}); only that part is
+  stored per rollout, the views are the PPO input or SlotViews of it, and the trainer's
+  loss and gradients equal PPO + coef * PvP on the materialised views."""
   cfg = tiny_config("pvp")
+  cfg.srl.target_encoder = target
   cfg.srl.pvp.next_step_privileged = next_step
   trainer = make_trainer(cfg)
+  key = trainer.encoder_key
   layout = trainer.env.obs_layout["privileged_state"]
-  k1, k2, k3 = jax.random.split(jax.random.PRNGKey(0), 3)
-  nobs = {"state": jax.random.normal(k1, (3, 2, trainer.proprio_dim)),
-          "privileged_state": jax.random.normal(k2, (3, 2, trainer.privileged_dim))}
-  next_nobs = {"state": nobs["state"],
-               "privileged_state": jax.random.normal(k3, (3, 2, trainer.privileged_dim))}
-  traj = {"action": jnp.zeros((3, 2, 2)), "done": jnp.zeros((3, 2))}
-  data = trainer._srl_data(nobs, trainer.actor_input(nobs), traj,
-                           next_nobs if next_step else None)
-  source = (next_nobs if next_step else nobs)["privileged_state"]
-  lin_vel = source[..., layout.slice("base_lin_vel")]
-  slot = lin_vel.shape[-1]
-  np.testing.assert_array_equal(data["view_full"][..., :-slot], nobs["state"])
-  np.testing.assert_array_equal(data["view_full"][..., -slot:], lin_vel)
-  # The masked view [o ; 0] is the actor input itself (shared with the PPO forward).
-  assert "view_masked" not in data
-  assert "view_masked" in shared_input_keys(trainer.method, trainer.encoder_key)
-  actor_input = trainer.actor_input(nobs)
-  np.testing.assert_array_equal(actor_input[..., -slot:], 0.0)
-  np.testing.assert_array_equal(actor_input[..., :-slot], nobs["state"])
+  num_steps, num_envs = 3, 4
+  k = jax.random.split(jax.random.PRNGKey(0), 6)
+  nobs = {"state": jax.random.normal(k[0], (num_steps, num_envs, trainer.proprio_dim)),
+          "privileged_state": jax.random.normal(k[1], (num_steps, num_envs,
+                                                       trainer.privileged_dim))}
+  next_nobs = {"state": nobs["state"], "privileged_state": jax.random.normal(
+      k[2], nobs["privileged_state"].shape)}
+  traj = {"action": jnp.zeros((num_steps, num_envs, 2)), "done": jnp.zeros((num_steps, num_envs))}
+  inputs = {"policy_encoder": trainer.actor_input(nobs),
+            "value_encoder": trainer.critic_input(nobs)}
+  data = trainer._srl_data(nobs, inputs[key], traj, next_nobs if next_step else None)
+  part = (next_nobs if next_step else nobs)["privileged_state"][..., layout.slice("base_lin_vel")]
+  if target == "policy":
+    slot = part.shape[-1]
+    np.testing.assert_array_equal(inputs[key][..., -slot:], 0.0)   # the actor's zero slot
+    np.testing.assert_array_equal(inputs[key][..., :-slot], nobs["state"])
+    full = jnp.concatenate([nobs["state"], part], axis=-1)
+    masked = inputs[key]
+  else:
+    priv = nobs["privileged_state"]
+    full = priv.at[..., layout.slice("base_lin_vel")].set(part)
+    masked = priv.at[..., layout.slice("base_lin_vel")].set(0.0)
+  if target == "value" and not next_step:
+    assert data == {}                       # the full view s_t is the PPO input
+  else:
+    assert set(data) == {"privileged_part"}
+    np.testing.assert_array_equal(data["privileged_part"], part)
+
+  flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
+  size = num_steps * num_envs
+  samples = ppo.PPOBatch(
+      actor_obs=flat(inputs["policy_encoder"]), critic_obs=flat(inputs["value_encoder"]),
+      action=jax.random.normal(k[3], (size, 2)), log_prob=jnp.zeros(size),
+      mean=jnp.zeros((size, 2)), log_std=jnp.zeros((size, 2)), value=jnp.zeros(size),
+      advantage=jax.random.normal(k[4], (size,)), target=jnp.ones(size))
+  idx = jax.random.permutation(k[5], size)[:8]
+  batch = jax.tree.map(lambda x: x[idx], samples)
+  srl_batch = trainer._srl_batch(data, training._encoder_inputs(batch)[key], idx, num_envs)
+  ppo_input = training._encoder_inputs(batch)[key]
+  for name in shared_input_keys(trainer.method, key):
+    if name in srl_batch:
+      assert srl_batch[name] is ppo_input
+  for name in ("view_full", "view_masked"):
+    if srl_batch[name] is not ppo_input:
+      assert isinstance(srl_batch[name], SlotView) and srl_batch[name].x is ppo_input
+  np.testing.assert_allclose(_materialized(srl_batch["view_full"]), flat(full)[idx])
+  np.testing.assert_allclose(_materialized(srl_batch["view_masked"]), flat(masked)[idx])
+
+  learner = trainer._init_learner(jax.random.PRNGKey(1))
+  extra = learner.srl.extra
+  rng = jax.random.PRNGKey(2)
+  mask = (jnp.arange(8) % 4 > 0).astype(jnp.float32)
+  coef = float(trainer.config.srl.coef)
+
+  def shared(params, srl_params):
+    total, (_, srl_loss, _, _) = trainer._loss(params, srl_params, extra, batch, srl_batch,
+                                               rng, mask)
+    return total, srl_loss
+
+  def direct(params, srl_params):
+    ppo_total = trainer._loss(params, None, None, batch, None, rng, mask)[0]
+    views = {"view_full": flat(full)[idx], "view_masked": flat(masked)[idx]}
+    encode = lambda p, x: trainer.net.encode(key, p, x)  # noqa: E731
+    srl_loss = trainer.method.loss(srl_params, extra, encode, params[key], views, rng,
+                                   mask)[0]
+    return ppo_total + coef * srl_loss, srl_loss
+
+  results = [jax.value_and_grad(f, argnums=(0, 1), has_aux=True)(learner.params,
+                                                               learner.srl.params)
+             for f in (shared, direct)]
+  (total, srl_loss), grads = results[0]
+  (total_ref, srl_loss_ref), grads_ref = results[1]
+  np.testing.assert_allclose(srl_loss, srl_loss_ref, rtol=1e-5)
+  np.testing.assert_allclose(total, total_ref, rtol=1e-5)
+  assert float(jnp.abs(grads[0][key]["params"]["dense_0"]["kernel"]).max()) > 0
+  for a, b in zip(*map(jax.tree.leaves, (grads, grads_ref))):
+    np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6 * float(jnp.abs(b).max()))
+
+
+def _materialized(view):
+  return view.materialize() if isinstance(view, SlotView) else view
 
 
 class _CountingActorCritic(ActorCritic):
-  """Counts encoder applications while a step is traced."""
+  """Counts encoder passes (and the slot views riding on them) while a step is traced."""
 
   def encode(self, name, encoder_params, x):
-    _ENCODE_CALLS.append(name)
+    _ENCODE_CALLS.append((name, 0))
     return super().encode(name, encoder_params, x)
+
+  def encode_with_views(self, name, encoder_params, x, views):
+    _ENCODE_CALLS.append((name, len(views)))
+    return super().encode_with_views(name, encoder_params, x, views)
 
 
 _ENCODE_CALLS = []
@@ -338,18 +444,24 @@ def _encoder_calls(cfg) -> dict:
   trainer = dataclasses.replace(trainer, net=counting, _run_cache={})
   _ENCODE_CALLS.clear()
   jax.eval_shape(trainer.train_step, trainer.init())
-  return {name: _ENCODE_CALLS.count(name) for name in ("policy_encoder", "value_encoder")}
+  names = ("policy_encoder", "value_encoder")
+  return ({n: sum(c == n for c, _ in _ENCODE_CALLS) for n in names},
+          {n: sum(v for c, v in _ENCODE_CALLS if c == n) for n in names})
 
 
-@pytest.mark.parametrize("method,target,extra", [
-    ("pvp", "policy", {"policy_encoder": 1, "value_encoder": 0}),  # view_full only
-    ("pvp", "value", {"policy_encoder": 0, "value_encoder": 1}),   # view_masked only
-    ("vae", "policy", {"policy_encoder": 0, "value_encoder": 0}),  # x is the actor input
-    ("simsiam", "policy", {"policy_encoder": 1, "value_encoder": 0}),  # identity view shared
+@pytest.mark.parametrize("method,target,next_step,extra,views", [
+    # PvP: one view is the PPO input, the other (both with next_step) a slot view of it
+    ("pvp", "policy", False, {"policy_encoder": 0, "value_encoder": 0}, {"policy_encoder": 1}),
+    ("pvp", "value", False, {"policy_encoder": 0, "value_encoder": 0}, {"value_encoder": 1}),
+    ("pvp", "value", True, {"policy_encoder": 0, "value_encoder": 0}, {"value_encoder": 2}),
+    ("vae", "policy", False, {"policy_encoder": 0, "value_encoder": 0}, {}),  # x: actor input
+    ("simsiam", "policy", False, {"policy_encoder": 1, "value_encoder": 0}, {}),  # identity view
 ])
-def test_srl_reuses_the_ppo_forward_features(method, target, extra):
-  base = _encoder_calls(tiny_config("none"))
+def test_srl_reuses_the_ppo_forward_features(method, target, next_step, extra, views):
+  base, _ = _encoder_calls(tiny_config("none"))
   cfg = tiny_config(method)
   cfg.srl.target_encoder = target
-  calls = _encoder_calls(cfg)
+  cfg.srl.pvp.next_step_privileged = next_step
+  calls, view_calls = _encoder_calls(cfg)
   assert {k: calls[k] - base[k] for k in base} == extra
+  assert {k: v for k, v in view_calls.items() if v} == views

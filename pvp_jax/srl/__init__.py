@@ -6,15 +6,17 @@ Every method is an `SRLMethod`:
   extra = method.post_update(extra, params, encoder_params)  (after each applied step)
 `params` are trained by gradient together with the encoder; `extra` is state that is
 not (BatchNorm statistics, EMA targets). `encode(encoder_params, x) -> z` is the
-target encoder (policy or value) whose parameters the SRL gradient also moves. `mask`
-[B] is the data-proportion Bernoulli mask: the loss is a mean over kept samples.
+target encoder (policy or value) whose parameters the SRL gradient also moves; x is an
+array or a `SlotView`. `mask` [B] is the data-proportion Bernoulli mask: the loss is a
+mean over kept samples.
 
 Batch keys a method reads (the trainer builds only what `method.batch_keys` names; a
-key whose value is the encoder's PPO input holds that very array, and `encode` of it with
-`encoder_params` returns the PPO forward's features, so the pass is not repeated):
+key whose value is the encoder's PPO input holds that very array, a PvP view that differs
+from it only in the privileged slot is a `SlotView` of it, and `encode` of either with
+`encoder_params` returns features the PPO forward computed, so no pass is repeated):
   'x'            encoder input as the agent sees it in rollouts        [B, D]
-  'view_full'    PvP view s = [o ; privileged part]                   [B, D]
-  'view_masked'  PvP view s~ = [o ; 0]                                [B, D]
+  'view_full'    PvP view s = [o ; privileged part]       [B, D] or SlotView
+  'view_masked'  PvP view s~ = [o ; 0]                    [B, D] or SlotView
   'seq_x', 'seq_action', 'seq_valid'  SPR windows [B, K+1, D], [B, K, A], [B]
 
 The trainer adds the loss as  L_RL + 1(T) * coef * L_SRL.
@@ -27,9 +29,24 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
-EncodeFn = Callable[[Any, jax.Array], jax.Array]
+
+@struct.dataclass
+class SlotView:
+  """`x` with its columns `cols` replaced by `values` [..., len(cols)], unmaterialised:
+  an encoder can then get the view's first-layer product from x's (see
+  networks.MLP), and the trainer can tell the view by identity."""
+  x: jax.Array
+  values: jax.Array
+  cols: tuple[int, ...] = struct.field(pytree_node=False)
+
+  def materialize(self) -> jax.Array:
+    return self.x.at[..., np.asarray(self.cols)].set(self.values.astype(self.x.dtype))
+
+
+EncodeFn = Callable[[Any, jax.Array | SlotView], jax.Array]
 
 
 @struct.dataclass

@@ -3,7 +3,9 @@ s = [o ; privileged part] of the same time step (paper Sec. 4.1).
 
 L = scale * [D(p, sg(z~)) + D(p~, sg(z))], z = f(s), z~ = f(s~), p = h(z), p~ = h(z~);
 scale 0.5 as in the reference code (config `srl.pvp.loss_scale`). The trainer builds
-the views (it knows the observation layout); see `privileged_indices`.
+the views (it knows the observation layout; see `privileged_indices`): each is the
+encoder's PPO input or a `SlotView` of it, whose features the trainer's `encode` takes
+from the PPO forward (which gets a view's first layer from the PPO input's product).
 """
 
 from __future__ import annotations
