@@ -9,7 +9,7 @@
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
-#     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows)
+#     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh flags_ab  # Oli: physics
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
@@ -108,8 +108,8 @@ case "${1:-levers}" in
     # `git archive REV pvp_jax envs robots experiments | tar x -C .bench_base`), then of
     # this tree (with trace summaries); update-only rows predict the training cost
     TREE=${BASE_TREE:?set BASE_TREE} bench base_update 160 --config $OLI --num-envs ${N_OLI:-4096} \
-      --methods none,pvp,spr --skip env,rollout,physics,train
-    bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,spr \
+      --methods ${AB_METHODS:-none,pvp,spr} --skip env,rollout,physics,train
+    bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods ${AB_METHODS:-none,pvp,spr} \
       --skip env,rollout,physics,train --profile /tmp/traces
     if [ -n "${EXTRA_TREE:-}" ]; then  # a third tree, e.g. this one with one change made or undone
       TREE=$EXTRA_TREE bench extra_update 110 --config $OLI --num-envs ${N_OLI:-4096} \
