@@ -440,9 +440,10 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
 
   keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
   wrapped = {k: wrap_env(e, episode_length, num_envs, seed) for k, e in envs_by_kind.items()}
-  # One reset for both: the envs share reset code, config and keys, so the initial states
-  # (and every command after them) are identical; it also saves a compile.
-  initial = jax.jit(wrapped["mjx"].reset)(keys)
+  # The envs share reset code, config and keys, so their initial states (and every
+  # command after them) are identical. Each kind resets with its own model: a structural
+  # lever on the MJX side (floor pairs only) gives its mjx.Data other contact shapes.
+  initial = {k: jax.jit(w.reset)(keys) for k, w in wrapped.items()}
   result: dict[str, Any] = {
       "policy": {"path": str(policy_path), "env_name": config.env.name,
                  "algorithm": policy.config.algorithm, "srl_method": policy.config.srl.method,
@@ -460,9 +461,9 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     fn = jax.jit(functools.partial(rollout, wrapped[kind], policy.act, num_steps,
                                    record_trajectories=record_trajectories))
     t0 = time.perf_counter()
-    compiled = fn.lower(initial).compile()
+    compiled = fn.lower(initial[kind]).compile()
     t1 = time.perf_counter()
-    records = jax.device_get(compiled(initial))
+    records = jax.device_get(compiled(initial[kind]))
     t2 = time.perf_counter()
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)

@@ -150,6 +150,17 @@ def test_cli_missing_policy_and_happy_path_in_a_subprocess(pointmass_policy, tmp
 # ------------------------------------------------------------------ Oli, reference
 
 
+def _random_oli_policy(folder, overrides):
+  """A random-weight Oli policy file (and its trainer) for the task config `overrides`."""
+  config = train.load_config(str(ROOT / "experiments" / "velocity.py"),
+                             {"smoke": True, "num_envs": 2, **overrides})
+  trainer = make_trainer(config)
+  rng = np.random.default_rng(0)
+  params = jax.tree.map(lambda s: (0.1 * rng.standard_normal(s.shape)).astype(s.dtype),
+                        policy.param_spec(trainer))
+  return trainer, policy.write_policy(folder / policy.POLICY_FILE, trainer, params)
+
+
 @pytest.fixture(scope="module")
 def oli_run(tmp_path_factory):
   """The CLI on an untrained (random-weight) Oli policy: both physics, the reference at
@@ -157,14 +168,9 @@ def oli_run(tmp_path_factory):
   physics (dt 0.002, 10 / 20 iterations): both solvers converge there, so MJX and C agree
   to QPOS_TOL (at the default 4 / 8 they part by ~3e-3 in 10 steps)."""
   folder = tmp_path_factory.mktemp("oli")
-  config = train.load_config(str(ROOT / "experiments" / "velocity.py"), {
-      "smoke": True, "num_envs": 2, "env.overrides.sim_dt": 0.002,
-      "env.overrides.physics.iterations": 10, "env.overrides.physics.ls_iterations": 20})
-  trainer = make_trainer(config)
-  rng = np.random.default_rng(0)
-  params = jax.tree.map(lambda s: (0.1 * rng.standard_normal(s.shape)).astype(s.dtype),
-                        policy.param_spec(trainer))
-  path = policy.write_policy(folder / policy.POLICY_FILE, trainer, params)
+  trainer, path = _random_oli_policy(folder, {
+      "env.overrides.sim_dt": 0.002, "env.overrides.physics.iterations": 10,
+      "env.overrides.physics.ls_iterations": 20})
   opt = trainer.env.mj_model.opt
   argv = ["--policy", str(path), "--physics", "both", "--num-envs", "2", "--seconds", "0.1",
           "--reference-dt", str(opt.timestep), "--reference-iterations", str(opt.iterations),
@@ -237,6 +243,17 @@ def test_reference_runs_the_nominal_physics_whatever_the_mjx_side_sets():
   assert nominal.physics.self_collisions and nominal.physics.cone == "pyramidal"
   assert nominal.sim_dt == 0.005          # the reference sets its own timestep
   assert not lever.physics.self_collisions
+
+
+def test_a_floor_pairs_only_policy_runs_against_the_nominal_reference(tmp_path):
+  """The MJX side keeps the policy's structural lever (floor pairs only), the reference
+  the nominal pairs: their mjx.Data differ in contact shapes, so each resets its own."""
+  trainer, path = _random_oli_policy(tmp_path, {"env.overrides.physics.self_collisions": False})
+  result = evaluate.evaluate(path, "both", 1, 0.02, progress=False)
+  assert trainer.env.mj_model.npair < envs.make(OLI).mj_model.npair
+  for kind in ("mjx", "reference"):
+    assert result["kpis"][kind]["nonfinite_steps"] == 0
+  assert set(result["comparison"]) == set(KPIS)
 
 
 def test_saved_configs_without_newer_keys_take_the_defaults():
