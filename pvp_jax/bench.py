@@ -15,7 +15,10 @@ the process's peak device memory so far. Physics-only and env-only apply Gaussia
 actions of the initial policy's std (`--actions random`, the default): MJX's solver
 stops early once every env has converged, so zero actions on a resting robot
 (`--actions zero`) flatter the physics.
-Every number is the median of `--repeats` timed calls after two warm-up calls.
+Every number is the median of `--repeats` timed calls after two warm-up calls; with
+`--rounds N`, update-only and training rows are re-timed in turn N - 1 more times after
+all rows ran (the compiled programs stay alive), and each reports the median of its rounds:
+a row's place in the process order then no longer favours it.
 `--profile DIR` traces one more call of every update-only and training row with the
 JAX profiler and adds the trace's summary to the row (busy time and top events per
 trace line; on a GPU: per stream and per XLA op), so a device call brings back where
@@ -49,13 +52,17 @@ def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
   fn()
   first = time.perf_counter() - t
   fn()
+  median = statistics.median(_durations(fn, repeats))
+  return first - median, median
+
+
+def _durations(fn: Callable[[], Any], repeats: int) -> list[float]:
   times = []
   for _ in range(repeats):
     t = time.perf_counter()
     fn()
     times.append(time.perf_counter() - t)
-  median = statistics.median(times)
-  return first - median, median
+  return times
 
 
 def summarize_trace(path: str, top: int = 12) -> dict:
@@ -186,11 +193,12 @@ def rollout_only(trainer, state, repeats: int) -> tuple[float, float]:
 
 
 def update_only(trainer, state, repeats: int,
-                profile_dir: str | None = None) -> tuple[float, float, dict | None]:
-  """(env steps/s learned from, compile s) of the update alone (GAE, epochs x minibatches,
-  the SRL loss) on a synthetic rollout of the real shapes: the learner's cost without the
-  env, so the methods compare on it directly and no env program is compiled. With
-  `profile_dir`, also the trace summary of one more call."""
+                profile_dir: str | None = None) -> tuple[float, float, dict | None, Callable]:
+  """(env steps/s learned from, compile s, trace summary, re-timer) of the update alone
+  (GAE, epochs x minibatches, the SRL loss) on a synthetic rollout of the real shapes: the
+  learner's cost without the env, so the methods compare on it directly and no env
+  program is compiled. The trace summary (of one more call) only with `profile_dir`;
+  the re-timer returns the env steps/s of `repeats` more timed calls."""
   shapes = jax.eval_shape(trainer.rollout, state)[2:]
   keys = iter(jax.random.split(jax.random.PRNGKey(2), len(jax.tree.leaves(shapes))))
 
@@ -207,25 +215,31 @@ def update_only(trainer, state, repeats: int,
   def call():
     box["l"] = run(box["l"])
     jax.block_until_ready(box["l"].lr)
-  compile_s, median = _timed(call, repeats)
-  profile = _profiled(call, profile_dir) if profile_dir else None
-  sps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps / median
-  return sps, compile_s, profile
+  steps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps
+  return _measured(call, repeats, steps, profile_dir)
 
 
 def training(trainer, state, repeats: int, iterations: int,
-             profile_dir: str | None = None) -> tuple[float, float, dict | None]:
-  """(env steps/s of `iterations` train steps per call, compile s, trace summary of one
-  more call with `profile_dir`). The state is donated, as in the CLI."""
+             profile_dir: str | None = None) -> tuple[float, float, dict | None, Callable]:
+  """As `update_only`, for `iterations` train steps per call. The state is donated, as in
+  the CLI."""
   box = {"s": state}
 
   def call():
     box["s"], _ = trainer.run(box["s"], iterations, donate=True)
     jax.block_until_ready(box["s"].iteration)
+  steps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps * iterations
+  return _measured(call, repeats, steps, profile_dir)
+
+
+def _measured(call: Callable[[], Any], repeats: int, steps: int, profile_dir: str | None):
+  """(steps/s, compile s, trace summary or None, re-timer) of a blocking `call`."""
   compile_s, median = _timed(call, repeats)
   profile = _profiled(call, profile_dir) if profile_dir else None
-  sps = trainer.num_seeds * trainer.num_envs * trainer.config.num_steps * iterations / median
-  return sps, compile_s, profile
+
+  def retime() -> float:
+    return steps / statistics.median(_durations(call, repeats))
+  return steps / median, compile_s, profile, retime
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -241,6 +255,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                            "measured in this process, on top of --set")
   parser.add_argument("--repeats", type=int, default=5)
   parser.add_argument("--iterations", type=int, default=2, help="train steps per timed call")
+  parser.add_argument("--rounds", type=int, default=1,
+                      help="update-only and training rows: after all rows, re-time every "
+                           "row in turn, rounds - 1 more times; a row's number is the median "
+                           "of its rounds (rows compare under the same conditions)")
   parser.add_argument("--skip", default="",
                       help="comma list of physics,env,rollout,update,train to skip")
   parser.add_argument("--actions", default="random", choices=("random", "zero"),
@@ -250,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="trace one more update-only and training call per row into DIR; "
                            "the rows get the traces' summaries (update_profile, train_profile)")
   args = parser.parse_args(argv)
+  if args.rounds < 1:
+    raise ValueError(f"--rounds got {args.rounds}; allowed: an integer >= 1")
   overrides = _assignments(args.set, "--set")
   variants = [_variant(v) for v in args.variant] or [("base", {})]
   env_counts = [int(n) for n in args.num_envs.split(",")]
@@ -257,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   skip = set(filter(None, args.skip.split(",")))
   from pvp_jax.training import make_trainer  # noqa: PLC0415
 
-  rows = []
+  rows, retimers = [], []  # retimers: (row, key, re-timer) for the rounds
   result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
             "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "config": args.config, "overrides": overrides,
@@ -283,13 +303,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         row["rollout_sps"], row["rollout_compile_s"] = rollout_only(trainer, state, args.repeats)
       trace_dir = f"{args.profile}/{name}_{num_envs}_{method}_" if args.profile else None
       if methods and "update" not in skip:
-        row["update_sps"], row["update_compile_s"], profile = update_only(
+        row["update_sps"], row["update_compile_s"], profile, retime = update_only(
             trainer, state, args.repeats, trace_dir and trace_dir + "update")
+        retimers.append((row, "update_sps", retime))
         if profile:
           row["update_profile"] = profile
       if methods and "train" not in skip:
-        row["train_sps"], row["compile_s"], profile = training(
+        row["train_sps"], row["compile_s"], profile, retime = training(
             trainer, state, args.repeats, args.iterations, trace_dir and trace_dir + "train")
+        retimers.append((row, "train_sps", retime))
         if profile:
           row["train_profile"] = profile
       row["peak_mem_gb"] = _peak_memory_gb()
@@ -298,10 +320,11 @@ def main(argv: Sequence[str] | None = None) -> int:
       for kind in ("update", "train"):
         if f"{kind}_profile" in row:
           _print_profile(kind, row[f"{kind}_profile"])
-      if args.out:  # after every row: a run stopped by a time limit keeps what it measured
-        with open(args.out, "w") as f:
-          json.dump(result, f, indent=1)
-      del trainer, state
+      _write(result, args.out)
+      if args.rounds == 1:
+        del trainer, state
+        retimers.clear()   # frees the compiled programs and states
+  _rounds(retimers, args.rounds, result, args.out)
 
   cols = ["variant", "num_envs", "method", "physics_sps", "env_sps", "rollout_sps",
           "update_sps", "train_sps", "compile_s", "peak_mem_gb"]
@@ -310,6 +333,28 @@ def main(argv: Sequence[str] | None = None) -> int:
   for row in rows:
     print("| " + " | ".join(_fmt(row.get(c)) for c in cols) + " |")
   return 0
+
+
+def _rounds(retimers, rounds: int, result: dict, out: str | None) -> None:
+  """Rounds 2..`rounds` of the update-only and training rows, in row order; each row gets
+  `<key>_rounds` (one median per round) and `<key>` becomes their median."""
+  for row, key, _ in retimers:
+    row[key + "_rounds"] = [row[key]]
+  for _ in range(rounds - 1):
+    for row, key, retime in retimers:
+      row[key + "_rounds"].append(retime())
+      row[key] = statistics.median(row[key + "_rounds"])
+    _write(result, out)
+  for row, key, _ in retimers:
+    print(f"{row['variant']} {row['num_envs']} {row['method']} {key} rounds: "
+          + ", ".join(f"{v:,.0f}" for v in row[key + "_rounds"]), flush=True)
+
+
+def _write(result: dict, out: str | None) -> None:
+  """After every row and round: a run stopped by a time limit keeps what it measured."""
+  if out:
+    with open(out, "w") as f:
+      json.dump(result, f, indent=1)
 
 
 def _assignments(items: Sequence[str], flag: str) -> dict[str, Any]:

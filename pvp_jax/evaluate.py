@@ -301,7 +301,7 @@ def physics_info(env, kind: str) -> dict[str, Any]:
     return {"engine": f"MuJoCo C {mujoco.__version__} (mujoco.rollout)", "dt": m.opt.timestep,
             "steps_per_control": env.stepper.nstep, "iterations": int(m.opt.iterations),
             "ls_iterations": int(m.opt.ls_iterations),
-            "cone": _cone_name(m), "ctrl_dt": ctrl_dt}
+            "cone": _cone_name(m), "contact_pairs": int(m.npair), "ctrl_dt": ctrl_dt}
   m = getattr(env, "mj_model", None)
   if m is None:
     return {"engine": f"{type(env).__name__} ({getattr(env, 'backend', 'jax')})",
@@ -309,7 +309,7 @@ def physics_info(env, kind: str) -> dict[str, Any]:
   return {"engine": f"MJX {getattr(env.config.physics, 'impl', 'jax')}", "dt": m.opt.timestep,
           "steps_per_control": int(getattr(env, "n_substeps", round(ctrl_dt / m.opt.timestep))),
           "iterations": int(m.opt.iterations), "ls_iterations": int(m.opt.ls_iterations),
-          "cone": _cone_name(m), "ctrl_dt": ctrl_dt}
+          "cone": _cone_name(m), "contact_pairs": int(m.npair), "ctrl_dt": ctrl_dt}
 
 
 def _cone_name(m: mujoco.MjModel) -> str:

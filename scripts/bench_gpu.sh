@@ -18,6 +18,9 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
+# Update-only and training rows are re-timed in turn ROUNDS (default 3) times after all
+# rows of a step ran (bench --rounds): on 2026-12-16 the same PvP row gave 307k first and
+# 316k second in its process, while PPO agreed within 0.2%.
 # A device call returns at most 8 files: each step writes its JSON, all steps log to
 # $OUT/bench.log (the peer to $OUT/peer.log).
 # Compiles take 25-90 s a row, most of a call. The persistent compilation cache
@@ -37,10 +40,11 @@ ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the r
 PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
-  local name=$1 limit=$2 dest; shift 2
+  local name=$1 limit=$2 dest rounds="--rounds ${ROUNDS:-3}"; shift 2
   dest=$(realpath "$out")
+  [ -n "${TREE:-}" ] && rounds=""  # an earlier tree's bench may not have --rounds
   echo "=== $name ($(date +%T))"
-  (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 \
+  (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 $rounds \
      --out "$dest/$name.json" "$@" 2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' \
      | tee -a "$dest/bench.log")
 }

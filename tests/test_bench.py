@@ -42,6 +42,21 @@ def test_update_only_runs_the_srl_update_on_a_synthetic_rollout(tmp_path):
   assert row["method"] == "pvp" and row["update_sps"] > 0 and "train_sps" not in row
 
 
+def test_rounds_retime_every_row_in_turn(tmp_path):
+  out = tmp_path / "bench.json"
+  assert bench.main(BASE + ["--methods", "none,pvp", "--skip", "env,rollout", "--rounds", "3",
+                            "--out", str(out)]) == 0
+  rows = json.loads(out.read_text())["rows"]
+  assert [r["method"] for r in rows] == ["none", "pvp"]
+  for row in rows:
+    for key in ("update_sps", "train_sps"):
+      rounds = row[key + "_rounds"]
+      assert len(rounds) == 3 and all(v > 0 for v in rounds)
+      assert row[key] == sorted(rounds)[1]   # the median of the rounds
+  with pytest.raises(ValueError, match="--rounds got 0; allowed: an integer >= 1"):
+    bench.main(BASE + ["--rounds", "0"])
+
+
 def test_trace_summary_counts_busy_time_once_per_line(tmp_path):
   path = tmp_path / "perfetto_trace.json.gz"
   meta = [{"ph": "M", "pid": 1, "name": "process_name", "args": {"name": "/device:GPU:0"}},

@@ -250,7 +250,9 @@ def test_a_floor_pairs_only_policy_runs_against_the_nominal_reference(tmp_path):
   the nominal pairs: their mjx.Data differ in contact shapes, so each resets its own."""
   trainer, path = _random_oli_policy(tmp_path, {"env.overrides.physics.self_collisions": False})
   result = evaluate.evaluate(path, "both", 1, 0.02, progress=False)
-  assert trainer.env.mj_model.npair < envs.make(OLI).mj_model.npair
+  nominal_pairs = envs.make(OLI).mj_model.npair
+  assert result["physics"]["mjx"]["contact_pairs"] == trainer.env.mj_model.npair < nominal_pairs
+  assert result["physics"]["reference"]["contact_pairs"] == nominal_pairs
   for kind in ("mjx", "reference"):
     assert result["kpis"][kind]["nonfinite_steps"] == 0
   assert set(result["comparison"]) == set(KPIS)
