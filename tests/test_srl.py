@@ -4,7 +4,6 @@ mask, SPR windows, VAE's KL, augmentations."""
 import dataclasses
 import types
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,7 +15,7 @@ from pvp_jax.config import tiny_config
 from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
-from pvp_jax.srl.simsiam import init_predictor, negative_cosine, predict
+from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
 from pvp_jax.srl.spr import window_valid
 from pvp_jax.srl.vae import gaussian_kl_to_standard
 from pvp_jax.training import Trainer, make_trainer, shared_input_keys
@@ -50,72 +49,23 @@ def test_negative_cosine_stops_gradient():
 def test_siamese_predictor_normalises_each_view_on_its_own():
   """The views share one stacked call, but each keeps its own BatchNorm statistics (of
   its kept samples), as with one call per view; the parameters are shared."""
+  module = SiamesePredictor(16, 8)
   z1, z2 = jax.random.normal(jax.random.PRNGKey(0), (2, 32, 8))
-  state = init_predictor(jax.random.PRNGKey(1), 16, 8)
-  shapes = sorted(x.shape for x in jax.tree.leaves(state.params))
+  variables = module.init(jax.random.PRNGKey(1), jnp.stack([z1, z2]))
+  shapes = sorted(x.shape for x in jax.tree.leaves(variables["params"]))
   assert shapes == sorted([(8, 16), (16,), (16,), (16, 8), (8,)])  # none per view
   mask = (jnp.arange(32) % 3 > 0).astype(jnp.float32)
 
   def second_view(first):
-    return predict(state.params, state.extra, jnp.stack([first, z2]), mask)[0][1]
+    p, _ = module.apply(variables, jnp.stack([first, z2]), mask, mutable=["batch_stats"])
+    return p[1]
   np.testing.assert_allclose(second_view(z1), second_view(5.0 * z1 + 3.0), rtol=1e-5, atol=1e-6)
   # Masked-out samples of a view do not move its statistics.
-  p, _ = predict(state.params, state.extra, jnp.stack([z1, z2]), mask)
+  p, _ = module.apply(variables, jnp.stack([z1, z2]), mask, mutable=["batch_stats"])
   z2_moved = jnp.where(mask[:, None] > 0, z2, 100.0)
-  p_moved, _ = predict(state.params, state.extra, jnp.stack([z1, z2_moved]), mask)
+  p_moved, _ = module.apply(variables, jnp.stack([z1, z2_moved]), mask, mutable=["batch_stats"])
   kept = np.asarray(mask) > 0
   np.testing.assert_allclose(p[1][kept], p_moved[1][kept], rtol=1e-5, atol=1e-6)
-
-
-class _FlaxPredictor(nn.Module):
-  """The predictor as flax layers, per view: Dense (no bias) -> BatchNorm -> ReLU -> Dense."""
-
-  @nn.compact
-  def __call__(self, z, mask):
-    h = nn.Dense(16, use_bias=False, name="Dense_0")(z)
-    h = nn.BatchNorm(use_running_average=False, momentum=0.9, name="BatchNorm_0")(
-        h, mask=mask[:, None])
-    return nn.Dense(8, name="Dense_1")(nn.relu(h))
-
-
-@pytest.mark.parametrize("masked", [False, True])
-def test_folded_predictor_equals_flax_batchnorm_layers(masked):
-  """The BatchNorm folded into the first layer gives flax's outputs, running statistics
-  and gradients (for z and every parameter), view by view."""
-  z = 2.0 * jax.random.normal(jax.random.PRNGKey(0), (2, 64, 8)) + 0.5
-  state = init_predictor(jax.random.PRNGKey(1), 16, 8)
-  state = state.replace(params=jax.tree.map(  # scale and bias away from 1 and 0
-      lambda x: x + 0.3 * jax.random.normal(jax.random.PRNGKey(2), x.shape), state.params))
-  mask = (jnp.arange(64) % 4 > 0 if masked else jnp.ones(64)).astype(jnp.float32)
-  probe = jax.random.normal(jax.random.PRNGKey(3), (2, 64, 8))
-
-  def folded(params, z):
-    p, extra = predict(params, state.extra, z, mask)
-    return jnp.sum(p * probe), (p, extra)
-
-  def reference(params, z):
-    bn = params["Vmap_BatchNorm_0"]["BatchNorm_0"]
-    stats = state.extra["batch_stats"]["Vmap_BatchNorm_0"]["BatchNorm_0"]
-    outs, new_stats = [], []
-    for v in range(2):
-      variables = {"params": {"Dense_0": params["Dense_0"], "BatchNorm_0": bn,
-                              "Dense_1": params["Dense_1"]},
-                   "batch_stats": {"BatchNorm_0": jax.tree.map(lambda s: s[v], stats)}}
-      p, updates = _FlaxPredictor().apply(variables, z[v], mask, mutable=["batch_stats"])
-      outs.append(p)
-      new_stats.append(updates["batch_stats"]["BatchNorm_0"])
-    p = jnp.stack(outs)
-    return jnp.sum(p * probe), (p, jax.tree.map(lambda *s: jnp.stack(s), *new_stats))
-
-  (_, (p, extra)), grads = jax.value_and_grad(folded, (0, 1), has_aux=True)(state.params, z)
-  (_, (p_ref, stats_ref)), grads_ref = jax.value_and_grad(reference, (0, 1), has_aux=True)(
-      state.params, z)
-  np.testing.assert_allclose(p, p_ref, rtol=1e-4, atol=1e-5)
-  for got, want in zip(jax.tree.leaves(extra["batch_stats"]["Vmap_BatchNorm_0"]["BatchNorm_0"]),
-                       jax.tree.leaves(stats_ref)):
-    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)
-  for got, want in zip(jax.tree.leaves(grads), jax.tree.leaves(grads_ref)):
-    np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-4)
 
 
 def test_pvp_gradient_skips_the_target_branch(pvp_setup):
@@ -126,6 +76,7 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
                                         mask)[0])(enc_params)
   z_const = _encode(enc_params, batch["view_full"])
   zm_const = _encode(enc_params, batch["view_masked"])
+  module = SiamesePredictor(16, 8)
 
   def cosine(a, b):
     a = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
@@ -134,7 +85,8 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
 
   def reference(e, detach):
     z, zm = _encode(e, batch["view_full"]), _encode(e, batch["view_masked"])
-    (p, pm), _ = predict(state.params, state.extra, jnp.stack([z, zm]), mask)
+    (p, pm), _ = module.apply({"params": state.params, **state.extra}, jnp.stack([z, zm]),
+                              mask, mutable=["batch_stats"])
     tz, tzm = (z_const, zm_const) if detach else (z, zm)
     return 0.5 * jnp.mean(-cosine(p, tzm) - cosine(pm, tz))
 

@@ -43,4 +43,4 @@ class PvP(SRLMethod):
   def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
     z = encode(encoder_params, batch["view_full"])
     z_masked = encode(encoder_params, batch["view_masked"])
-    return siamese_loss(self.scale, params, extra, z, z_masked, mask)
+    return siamese_loss(self.hidden, self.scale, params, extra, z, z_masked, mask)

@@ -12,50 +12,29 @@ from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
 from pvp_jax.srl.augmentations import make_augmentation
 
 
-# Parameter and statistics names are those flax's Dense / vmapped BatchNorm / Dense
-# modules gave them, so checkpoints written before the fold restore.
-_IN, _OUT, _BN = "Dense_0", "Dense_1", ("Vmap_BatchNorm_0", "BatchNorm_0")
-_BN_MOMENTUM, _BN_EPS = 0.9, 1e-5
+class _BatchNorm(nn.Module):
+  """Train-mode BatchNorm over the kept samples of this minibatch (mask positional, for
+  nn.vmap)."""
+
+  @nn.compact
+  def __call__(self, h, mask):
+    return nn.BatchNorm(use_running_average=False, momentum=0.9)(
+        h, mask=None if mask is None else mask[:, None])
 
 
-def init_predictor(rng, hidden: int, feature_dim: int, num_views: int = 2) -> SRLState:
-  """Predictor params (flax Dense's initialisers) and per-view BatchNorm statistics."""
-  k_in, k_out = jax.random.split(rng)
-  lecun = nn.initializers.lecun_normal()
-  params = {_IN: {"kernel": lecun(k_in, (feature_dim, hidden))},
-            _BN[0]: {_BN[1]: {"scale": jnp.ones(hidden), "bias": jnp.zeros(hidden)}},
-            _OUT: {"kernel": lecun(k_out, (hidden, feature_dim)),
-                   "bias": jnp.zeros(feature_dim)}}
-  stats = {"mean": jnp.zeros((num_views, hidden)), "var": jnp.ones((num_views, hidden))}
-  return SRLState(params=params, extra={"batch_stats": {_BN[0]: {_BN[1]: stats}}})
+class SiamesePredictor(nn.Module):
+  """One predictor applied to views stacked on axis 0, z [V, B, D] -> p [V, B, out]:
+  one matmul per layer for all views (fewer GPU kernels), BatchNorm statistics per view
+  as with one call per view, all parameters shared."""
+  hidden: int
+  out: int
 
-
-def predict(params, extra, z: jax.Array, mask: jax.Array | None = None):
-  """Linear (no bias) -> train-mode BatchNorm -> ReLU -> Linear on views stacked on
-  axis 0, z [V, B, D] -> (p [V, B, D], new extra); each view is normalised with its own
-  statistics over its kept samples, all parameters are shared.
-
-  The BatchNorm is folded into the first layer: h = z W has batch mean m W and per-unit
-  variance diag(W^T C W), C the covariance of z, so the normalised layer is
-  (z - m) @ (W * s) + beta with s = gamma / sqrt(var + eps). The statistics then come
-  from a [D, D] matrix instead of passes over the [V, B, hidden] layer, and the layer
-  is written once (same function, gradients included, as flax's BatchNorm)."""
-  kernel = params[_IN]["kernel"]
-  bn = params[_BN[0]][_BN[1]]
-  weights = (jnp.ones(z.shape[1]) if mask is None else mask.astype(z.dtype))
-  weights = weights / jnp.maximum(jnp.sum(weights), 1.0)
-  mean_z = jnp.einsum("b,vbd->vd", weights, z)
-  centred = z - mean_z[:, None]
-  cov = jnp.einsum("vbd,vbe->vde", centred * weights[:, None], centred)
-  mean = mean_z @ kernel                                                  # [V, hidden]
-  var = jnp.maximum(jnp.einsum("vde,dh,eh->vh", cov, kernel, kernel), 0.0)
-  scale = bn["scale"] * jax.lax.rsqrt(var + _BN_EPS)
-  hidden = nn.relu(jnp.einsum("vbd,vdh->vbh", centred, kernel * scale[:, None]) + bn["bias"])
-  p = hidden @ params[_OUT]["kernel"] + params[_OUT]["bias"]
-  stats = extra["batch_stats"][_BN[0]][_BN[1]]
-  new_stats = jax.tree.map(lambda old, new: _BN_MOMENTUM * old + (1 - _BN_MOMENTUM)
-                           * jax.lax.stop_gradient(new), stats, {"mean": mean, "var": var})
-  return p, {"batch_stats": {_BN[0]: {_BN[1]: new_stats}}}
+  @nn.compact
+  def __call__(self, z, mask=None):
+    h = nn.Dense(self.hidden, use_bias=False)(z)
+    per_view = nn.vmap(_BatchNorm, in_axes=(0, None), variable_axes={"params": None,
+                       "batch_stats": 0}, split_rngs={"params": False})
+    return nn.Dense(self.out)(nn.relu(per_view()(h, mask)))
 
 
 def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
@@ -66,14 +45,21 @@ def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
   return -jnp.sum(p * z, axis=-1)
 
 
-def siamese_loss(scale: float, params, extra, z1, z2, mask):
+def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
+  module = SiamesePredictor(hidden, feature_dim)
+  variables = module.init(rng, jnp.zeros((2, 2, feature_dim)))
+  return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
+
+
+def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask):
   """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
   z = jnp.stack([z1, z2])
-  p, extra = predict(params, extra, z, mask)
+  module = SiamesePredictor(hidden, z1.shape[-1])
+  p, updates = module.apply({"params": params, **extra}, z, mask, mutable=["batch_stats"])
   per_sample = negative_cosine(p, z[::-1]).sum(axis=0)
   loss = scale * masked_mean(per_sample, mask)
   cos = -0.5 * masked_mean(per_sample, mask)
-  return loss, (extra, {"cosine": cos})
+  return loss, ({"batch_stats": updates["batch_stats"]}, {"cosine": cos})
 
 
 class SimSiam(SRLMethod):
@@ -93,4 +79,4 @@ class SimSiam(SRLMethod):
     x = batch["x"]
     z1 = encode(encoder_params, self.augment[0](k1, x))
     z2 = encode(encoder_params, self.augment[1](k2, x))
-    return siamese_loss(self.scale, params, extra, z1, z2, mask)
+    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, mask)
