@@ -751,7 +751,8 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
                      f"the number of devices ({num_devices})")
   mesh = Mesh(np.array(devices[:num_devices]), ("data",))
 
-  method = (make_method(config.srl, int(config.network.matmul_align))
+  method = (make_method(config.srl, int(config.network.matmul_align),
+                        str(config.network.compute_dtype))
             if config.algorithm == "ppo" else None)
   pvp_indices = None
   if method is not None and method.name == "pvp":

@@ -8,6 +8,7 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
+#   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: the learner f32 vs bf16, bf16 training
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -182,10 +183,18 @@ case "${1:-levers}" in
     fi
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
+  precision)  # Oli 4096: update-only rows with float32 and bfloat16 networks (the SRL
+    # layers follow network.compute_dtype), then training rows with bfloat16 networks
+    bench oli_update_precision ${PRECISION_UPDATE_S:-200} --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods none,pvp --skip env,rollout,physics,train \
+      --variant "default" --variant "bf16 network.compute_dtype=bfloat16"
+    bench oli_train_bf16 ${PRECISION_TRAIN_S:-200} --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods none,pvp --skip env,rollout,physics,update --set network.compute_dtype=bfloat16
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods)"; exit 2 ;;
+       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision)"; exit 2 ;;
 esac

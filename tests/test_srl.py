@@ -2,6 +2,7 @@
 mask, SPR windows, VAE's KL, augmentations."""
 
 import dataclasses
+import re
 import types
 
 import jax
@@ -249,6 +250,39 @@ def test_spr_loss_uses_valid_windows_and_ema_target():
   for t, o, n in zip(jax.tree.leaves(state.extra["target_encoder"]), jax.tree.leaves(moved),
                      jax.tree.leaves(extra["target_encoder"])):
     np.testing.assert_allclose(n, 0.9 * t + 0.1 * o, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["pvp", "simsiam", "spr", "vae"])
+def test_srl_layers_compute_in_the_networks_dtype(name):
+  """With network.compute_dtype bfloat16 every matmul of the method's own layers takes
+  bf16 operands (the encoder here stays float32), and the loss differs from float32's
+  by bf16 rounding only."""
+  cfg = tiny_config(name)
+  cfg.srl.pvp.predictor_hidden = cfg.srl.simsiam.predictor_hidden = 16
+  methods = {d: make_method(cfg.srl, compute_dtype=d) for d in ("float32", "bfloat16")}
+  enc = ENCODER.init(jax.random.PRNGKey(0), jnp.zeros((1, 6)))
+  state = methods["float32"].init(jax.random.PRNGKey(1), SRLDims(6, 8, 2), enc)
+  x = jax.random.normal(jax.random.PRNGKey(2), (32, 6))
+  batch = {"x": x, "view_full": x, "view_masked": x.at[:, 4:].set(0.0),
+           "seq_x": jax.random.normal(jax.random.PRNGKey(3), (32, 4, 6)),
+           "seq_action": jnp.ones((32, 3, 2)), "seq_valid": jnp.ones(32, bool)}
+  batch = {k: batch[k] for k in methods["float32"].batch_keys}
+
+  def loss(method):
+    return lambda p: method.loss(p, state.extra, _encode, enc, batch, jax.random.PRNGKey(4),
+                                 jnp.ones(32))[0]
+  f32, bf16 = (loss(methods[d]) for d in ("float32", "bfloat16"))
+  np.testing.assert_allclose(bf16(state.params), f32(state.params), rtol=5e-2, atol=2e-2)
+
+  def matmul_operand_types(fn):  # per dot_general of the loss and its gradient
+    text = jax.jit(jax.grad(fn)).lower(state.params).as_text()
+    return re.findall(r"stablehlo\.dot_general.*: \(tensor<[^>]*x(\w+)>", text)
+  f32_types, bf16_types = matmul_operand_types(f32), matmul_operand_types(bf16)
+  assert set(f32_types) == {"f32"}
+  # The same matmuls: the encoder's forwards stay float32 (its params are not
+  # differentiated here), the method's layers run bf16 forward and backward.
+  assert len(bf16_types) == len(f32_types)
+  assert 2 <= bf16_types.count("bf16") < len(bf16_types)
 
 
 # --- VAE and augmentations ---------------------------------------------------------

@@ -85,15 +85,17 @@ def masked_mean(values: jax.Array, mask: jax.Array) -> jax.Array:
   return jnp.sum(values * mask) / jnp.maximum(jnp.sum(mask), 1.0)
 
 
-def make_method(srl_config, matmul_align: int = 1) -> SRLMethod | None:
-  """The method named by `srl_config.method` ('none' -> None); `matmul_align` as the
-  networks' (`network.matmul_align`) for layers whose input size is not a multiple of it."""
+def make_method(srl_config, matmul_align: int = 1,
+                compute_dtype: str = "float32") -> SRLMethod | None:
+  """The method named by `srl_config.method` ('none' -> None); `matmul_align` and
+  `compute_dtype` as the networks' (`network.matmul_align`, `network.compute_dtype`), so
+  the SRL layers compute like the encoders they train."""
   from pvp_jax.srl import pvp, simsiam, spr, vae  # noqa: PLC0415 (avoid import cycle)
   builders = {
-      "pvp": lambda c: pvp.PvP(c.pvp),
-      "simsiam": lambda c: simsiam.SimSiam(c.simsiam, c.augment),
-      "spr": lambda c: spr.SPR(c.spr, c.augment, matmul_align),
-      "vae": lambda c: vae.VAE(c.vae),
+      "pvp": lambda c: pvp.PvP(c.pvp, compute_dtype),
+      "simsiam": lambda c: simsiam.SimSiam(c.simsiam, c.augment, compute_dtype),
+      "spr": lambda c: spr.SPR(c.spr, c.augment, matmul_align, compute_dtype),
+      "vae": lambda c: vae.VAE(c.vae, compute_dtype),
   }
   if srl_config.method == "none":
     return None

@@ -10,6 +10,7 @@ from the PPO forward (which gets a view's first layer from the PPO input's produ
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 
 from pvp_jax.srl import SRLDims, SRLMethod, SRLState
@@ -31,7 +32,8 @@ class PvP(SRLMethod):
   name = "pvp"
   batch_keys = ("view_full", "view_masked")
 
-  def __init__(self, config):
+  def __init__(self, config, compute_dtype: str = "float32"):
+    self.dtype = jnp.dtype(compute_dtype)
     self.hidden = int(config.predictor_hidden)
     self.scale = float(config.loss_scale)
     self.privileged_terms = tuple(config.privileged_terms)
@@ -43,4 +45,5 @@ class PvP(SRLMethod):
   def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
     z = encode(encoder_params, batch["view_full"])
     z_masked = encode(encoder_params, batch["view_masked"])
-    return siamese_loss(self.hidden, self.scale, params, extra, z, z_masked, mask)
+    return siamese_loss(self.hidden, self.scale, params, extra, z, z_masked, mask,
+                        self.dtype)

@@ -4,6 +4,8 @@ stop-gradient. PvP reuses the predictor and the loss with other views."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -14,27 +16,31 @@ from pvp_jax.srl.augmentations import make_augmentation
 
 class _BatchNorm(nn.Module):
   """Train-mode BatchNorm over the kept samples of this minibatch (mask positional, for
-  nn.vmap)."""
+  nn.vmap); flax computes the statistics in float32 for any dtype."""
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, h, mask):
-    return nn.BatchNorm(use_running_average=False, momentum=0.9)(
+    return nn.BatchNorm(use_running_average=False, momentum=0.9, dtype=self.dtype)(
         h, mask=None if mask is None else mask[:, None])
 
 
 class SiamesePredictor(nn.Module):
   """One predictor applied to views stacked on axis 0, z [V, B, D] -> p [V, B, out]:
   one matmul per layer for all views (fewer GPU kernels), BatchNorm statistics per view
-  as with one call per view, all parameters shared."""
+  as with one call per view, all parameters shared. `dtype` is the compute dtype (the
+  networks' `network.compute_dtype`); params are float32 and p is returned in float32."""
   hidden: int
   out: int
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, z, mask=None):
-    h = nn.Dense(self.hidden, use_bias=False)(z)
+    h = nn.Dense(self.hidden, use_bias=False, dtype=self.dtype)(z)
     per_view = nn.vmap(_BatchNorm, in_axes=(0, None), variable_axes={"params": None,
                        "batch_stats": 0}, split_rngs={"params": False})
-    return nn.Dense(self.out)(nn.relu(per_view()(h, mask)))
+    p = nn.Dense(self.out, dtype=self.dtype)(nn.relu(per_view(self.dtype)(h, mask)))
+    return p.astype(jnp.float32)
 
 
 def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
@@ -51,10 +57,11 @@ def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
   return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
 
 
-def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask):
+def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask,
+                 dtype=jnp.float32):
   """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
   z = jnp.stack([z1, z2])
-  module = SiamesePredictor(hidden, z1.shape[-1])
+  module = SiamesePredictor(hidden, z1.shape[-1], dtype)
   p, updates = module.apply({"params": params, **extra}, z, mask, mutable=["batch_stats"])
   per_sample = negative_cosine(p, z[::-1]).sum(axis=0)
   loss = scale * masked_mean(per_sample, mask)
@@ -66,7 +73,8 @@ class SimSiam(SRLMethod):
   name = "simsiam"
   batch_keys = ("x",)
 
-  def __init__(self, config, augment_config):
+  def __init__(self, config, augment_config, compute_dtype: str = "float32"):
+    self.dtype = jnp.dtype(compute_dtype)
     self.hidden = int(config.predictor_hidden)
     self.scale = float(config.loss_scale)
     self.augment = tuple(make_augmentation(a, augment_config) for a in config.augmentations)
@@ -79,4 +87,4 @@ class SimSiam(SRLMethod):
     x = batch["x"]
     z1 = encode(encoder_params, self.augment[0](k1, x))
     z2 = encode(encoder_params, self.augment[1](k2, x))
-    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, mask)
+    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, mask, self.dtype)

@@ -11,6 +11,8 @@ Loss per window = sum_k || y_k/|y_k| - t_k/|t_k| ||^2 (mean over k with
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -20,32 +22,40 @@ from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
 from pvp_jax.srl.augmentations import make_augmentation
 
 
+# `dtype` below is the compute dtype (`network.compute_dtype`); params are float32 and
+# the outputs are returned in float32.
+
 class Transition(nn.Module):
   hidden: int
   out: int
   matmul_align: int = 1   # [z; a] has F + A inputs (159 on Oli): see aligned_dot_general
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, z, a):
-    dense = nn.Dense(self.hidden, dot_general=aligned_dot_general(self.matmul_align))
+    dense = nn.Dense(self.hidden, dtype=self.dtype,
+                     dot_general=aligned_dot_general(self.matmul_align))
     h = nn.relu(dense(jnp.concatenate([z, a], axis=-1)))
-    return nn.Dense(self.out)(h)
+    return nn.Dense(self.out, dtype=self.dtype)(h).astype(jnp.float32)
 
 
 class Projector(nn.Module):
   dim: int
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, z):
-    return nn.Dense(self.dim)(z)
+    return nn.Dense(self.dim, dtype=self.dtype)(z).astype(jnp.float32)
 
 
 class OnlinePredictor(nn.Module):
   dim: int
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, y):
-    return nn.Dense(self.dim)(nn.relu(nn.Dense(self.dim)(y)))
+    h = nn.relu(nn.Dense(self.dim, dtype=self.dtype)(y))
+    return nn.Dense(self.dim, dtype=self.dtype)(h).astype(jnp.float32)
 
 
 def _normalize(v):
@@ -66,8 +76,10 @@ class SPR(SRLMethod):
   name = "spr"
   batch_keys = ("seq_x", "seq_action", "seq_valid")
 
-  def __init__(self, config, augment_config, matmul_align: int = 1):
+  def __init__(self, config, augment_config, matmul_align: int = 1,
+               compute_dtype: str = "float32"):
     self.matmul_align = int(matmul_align)
+    self.dtype = jnp.dtype(compute_dtype)
     self.sequence_horizon = int(config.horizon)
     self.tau = float(config.tau)
     self.hidden = int(config.transition_hidden)
@@ -76,8 +88,8 @@ class SPR(SRLMethod):
     self.augment = make_augmentation(config.augmentation, augment_config)
 
   def _modules(self, feature_dim):
-    return (Transition(self.hidden, feature_dim, self.matmul_align), Projector(self.proj_dim),
-            OnlinePredictor(self.proj_dim))
+    return (Transition(self.hidden, feature_dim, self.matmul_align, self.dtype),
+            Projector(self.proj_dim, self.dtype), OnlinePredictor(self.proj_dim, self.dtype))
 
   def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
     transition, projector, predictor = self._modules(dims.feature_dim)

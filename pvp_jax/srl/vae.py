@@ -7,6 +7,8 @@ with observation size."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -20,22 +22,26 @@ def gaussian_kl_to_standard(mu: jax.Array, logvar: jax.Array) -> jax.Array:
 
 
 class VAEHeads(nn.Module):
+  """`dtype` is the compute dtype (`network.compute_dtype`); params are float32, the
+  heads' and the decoder's outputs float32."""
   latent_dim: int
   decoder_hidden: tuple[int, ...]
   out_dim: int
+  dtype: Any = jnp.float32
 
   def setup(self):
-    self.mu = nn.Dense(self.latent_dim)
-    self.logvar = nn.Dense(self.latent_dim)
-    self.decoder = [nn.Dense(h) for h in self.decoder_hidden] + [nn.Dense(self.out_dim)]
+    dense = lambda size: nn.Dense(size, dtype=self.dtype)  # noqa: E731
+    self.mu = dense(self.latent_dim)
+    self.logvar = dense(self.latent_dim)
+    self.decoder = [dense(h) for h in self.decoder_hidden] + [dense(self.out_dim)]
 
   def encode(self, features):
-    return self.mu(features), self.logvar(features)
+    return self.mu(features).astype(jnp.float32), self.logvar(features).astype(jnp.float32)
 
   def decode(self, z):
     for layer in self.decoder[:-1]:
       z = nn.relu(layer(z))
-    return self.decoder[-1](z)
+    return self.decoder[-1](z).astype(jnp.float32)
 
   def __call__(self, features, eps):
     mu, logvar = self.encode(features)
@@ -47,13 +53,14 @@ class VAE(SRLMethod):
   name = "vae"
   batch_keys = ("x",)
 
-  def __init__(self, config):
+  def __init__(self, config, compute_dtype: str = "float32"):
+    self.dtype = jnp.dtype(compute_dtype)
     self.latent_dim = int(config.latent_dim)
     self.decoder_hidden = tuple(int(h) for h in config.decoder_hidden)
     self.beta = float(config.beta)
 
   def _module(self, out_dim):
-    return VAEHeads(self.latent_dim, self.decoder_hidden, out_dim)
+    return VAEHeads(self.latent_dim, self.decoder_hidden, out_dim, self.dtype)
 
   def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
     module = self._module(dims.input_dim)
