@@ -9,6 +9,7 @@
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: the learner f32 vs bf16, bf16 training
+#   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP curves, f32 vs bf16, 4 seeds
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -191,10 +192,32 @@ case "${1:-levers}" in
     bench oli_train_bf16 ${PRECISION_TRAIN_S:-200} --config $OLI --num-envs ${N_OLI:-4096} \
       --methods none,pvp --skip env,rollout,physics,update --set network.compute_dtype=bfloat16
     ;;
+  precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + PvP on
+    # Oli velocity, one training CLI run per precision with 4 seeds vmapped (N_SEED_ENVS
+    # envs each), TRAIN_S s each; RESUME=1 continues both on the same warm machine. Each
+    # run's per-seed metrics and configs come back in $OUT/<dtype>/ (compare them with
+    # `python -m pvp_jax.plot`).
+    for dtype in float32 bfloat16; do
+      run=/tmp/precision_$dtype
+      echo "=== train $run ($(date +%T))"
+      if [ "${RESUME:-0}" = 1 ] && [ -e $run/config.json ]; then
+        timeout ${TRAIN_S:-270} python3 -m pvp_jax.train --resume $run --no_progress 2>&1 \
+          | grep -v -i 'warp\|warnings.warn' | tail -3
+      else
+        timeout ${TRAIN_S:-270} python3 -m pvp_jax.train --config $OLI --workdir $run --no_progress \
+          --config.srl.method=pvp --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
+          --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
+          --config.checkpoint.every=50 --config.checkpoint.keep=1 2>&1 \
+          | grep -v -i 'warp\|warnings.warn' | tail -3
+      fi
+      mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
+    done
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision)"; exit 2 ;;
+       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
+       "precision_learning)"; exit 2 ;;
 esac
