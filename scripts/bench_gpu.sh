@@ -59,6 +59,15 @@ peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO. Brax's training/sps excl
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
      | grep -v -i 'warp\|warnings.warn' | tee peer.log | tail -3)
 }
+train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
+  # RESUME=1 and an earlier run there (same warm machine) it continues that run instead
+  local run=$1 limit=$2; shift 2
+  echo "=== train $run ($(date +%T))"
+  if [ "${RESUME:-0}" = 1 ] && [ -e "$run/config.json" ]; then set -- --resume "$run"
+  else set -- --workdir "$run" "$@"; fi
+  timeout "$limit" python3 -m pvp_jax.train --no_progress "$@" 2>&1 \
+    | grep -v -i 'warp\|warnings.warn' | tail -5
+}
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 export JAX_COMPILATION_CACHE_DIR=$cache
 mkdir -p "$cache"
@@ -171,17 +180,10 @@ case "${1:-levers}" in
     # $OUT/g1_pvp/ (the checkpoints hold 8192 env states, too large to come back).
     # RESUME=1 continues the run of an earlier call on the same warm machine.
     run=/tmp/g1_pvp
-    echo "=== train $run ($(date +%T))"
-    if [ "${RESUME:-0}" = 1 ] && [ -e $run/config.json ]; then
-      timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --resume $run --no_progress 2>&1 \
-        | grep -v -i 'warp\|warnings.warn' | tail -5
-    else
-      timeout ${TRAIN_S:-540} python3 -m pvp_jax.train --config $G1 --workdir $run --no_progress \
-        --config.srl.method=pvp --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False \
-        --config.log.every=10 --config.checkpoint.every=20 --config.checkpoint.keep=1 \
-        $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} 2>&1 \
-        | grep -v -i 'warp\|warnings.warn' | tail -5
-    fi
+    train_run $run ${TRAIN_S:-540} --config $G1 --config.srl.method=pvp \
+      --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False --config.log.every=10 \
+      --config.checkpoint.every=20 --config.checkpoint.keep=1 \
+      $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
   precision)  # Oli 4096: update-only rows with float32 and bfloat16 networks (the SRL
@@ -198,19 +200,12 @@ case "${1:-levers}" in
     # run's per-seed metrics and configs come back in $OUT/<dtype>/ (compare them with
     # `python -m pvp_jax.plot`).
     for dtype in float32 bfloat16; do
-      run=/tmp/precision_$dtype
-      echo "=== train $run ($(date +%T))"
-      if [ "${RESUME:-0}" = 1 ] && [ -e $run/config.json ]; then
-        timeout ${TRAIN_S:-270} python3 -m pvp_jax.train --resume $run --no_progress 2>&1 \
-          | grep -v -i 'warp\|warnings.warn' | tail -3
-      else
-        timeout ${TRAIN_S:-270} python3 -m pvp_jax.train --config $OLI --workdir $run --no_progress \
-          --config.srl.method=pvp --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
-          --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
-          --config.checkpoint.every=50 --config.checkpoint.keep=1 2>&1 \
-          | grep -v -i 'warp\|warnings.warn' | tail -3
-      fi
-      mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
+      train_run /tmp/precision_$dtype ${TRAIN_S:-270} --config $OLI --config.srl.method=pvp \
+        --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
+        --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
+        --config.checkpoint.every=50 --config.checkpoint.keep=1
+      mkdir -p "$out/$dtype" && cp /tmp/precision_$dtype/*.json \
+        /tmp/precision_$dtype/metrics.jsonl "$out/$dtype/"
     done
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
