@@ -65,11 +65,26 @@ def _durations(fn: Callable[[], Any], repeats: int) -> list[float]:
   return times
 
 
+KERNEL_CLASSES = (  # (class, test on an XLA:GPU kernel name), first match wins
+    ("cublas_gemm", lambda n: "gemm" in n and ("xmma" in n or "cutlass" in n or n.startswith("sm"))),
+    ("triton_gemm", lambda n: n.startswith(("gemm_fusion", "triton_gemm"))),
+    ("reduce_fusion", lambda n: n.startswith("input_") and "reduce" in n),
+    ("loop_fusion", lambda n: n.startswith("loop_")),
+)
+
+
+def kernel_class(name: str) -> str:
+  """The kind of GPU kernel an XLA kernel name stands for ('other' when none fits)."""
+  return next((cls for cls, test in KERNEL_CLASSES if test(name)), "other")
+
+
 def summarize_trace(path: str, top: int = 12) -> dict:
   """A perfetto trace (JSON) -> {"process/thread": {"span_ms", "busy_ms", "events",
-  "top": [[name, total_ms, count], ...]}}, busiest line first. span_ms runs from the
-  line's first event to its last, busy_ms is the union of its events: on a GPU stream,
-  busy well under span means the time goes to launch gaps and host syncs, not kernels."""
+  "top": [[name, total_ms, count], ...], "classes": {kernel class: total_ms}}}, busiest
+  line first. span_ms runs from the line's first event to its last, busy_ms is the union
+  of its events: on a GPU stream, busy well under span means the time goes to launch
+  gaps and host syncs, not kernels. The classes (see `kernel_class`) tell GEMMs from
+  memory-bound fusions on a GPU stream."""
   with gzip.open(path, "rt") as f:
     events = json.load(f)["traceEvents"]
   names = {}
@@ -88,9 +103,13 @@ def summarize_trace(path: str, top: int = 12) -> dict:
       count[e["name"]] += 1
     label = f"{names.get((pid, None), pid)}/{names.get((pid, tid), tid)}"
     span = max(e["ts"] + e["dur"] for e in line) - min(e["ts"] for e in line)
+    classes = collections.Counter()
+    for n, t in total.items():
+      classes[kernel_class(n)] += t / 1e3
     lines[label] = {"span_ms": span / 1e3, "busy_ms": _union_length(line) / 1e3,
                     "events": len(line),
-                    "top": [[n, t / 1e3, count[n]] for n, t in total.most_common(top)]}
+                    "top": [[n, t / 1e3, count[n]] for n, t in total.most_common(top)],
+                    "classes": dict(classes.most_common())}
   return dict(sorted(lines.items(), key=lambda kv: -kv[1]["busy_ms"]))
 
 
@@ -377,8 +396,9 @@ def _print_profile(kind: str, profile: dict, lines: int = 4, events: int = 5) ->
   print(f"  {kind} trace, busiest lines:")
   for label, line in list(profile.items())[:lines]:
     top = "; ".join(f"{n[:60]} {t:.2f} ms x{c}" for n, t, c in line["top"][:events])
+    classes = ", ".join(f"{c} {t:.1f}" for c, t in line["classes"].items())
     print(f"    {label}: busy {line['busy_ms']:.1f} of {line['span_ms']:.1f} ms, "
-          f"{line['events']} events | {top}")
+          f"{line['events']} events | {top}\n      ms per kernel class: {classes}")
 
 
 def _fmt(v) -> str:

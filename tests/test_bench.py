@@ -62,13 +62,19 @@ def test_trace_summary_counts_busy_time_once_per_line(tmp_path):
   meta = [{"ph": "M", "pid": 1, "name": "process_name", "args": {"name": "/device:GPU:0"}},
           {"ph": "M", "pid": 1, "tid": 7, "name": "thread_name", "args": {"name": "stream"}}]
   kernels = [{"ph": "X", "pid": 1, "tid": 7, "ts": ts, "dur": dur, "name": name}
-             for ts, dur, name in [(0, 100, "a"), (50, 100, "b"), (400, 100, "a")]]
+             for ts, dur, name in [(0, 100, "loop_add_fusion"), (50, 100, "gemm_fusion_dot_3"),
+                                   (400, 100, "loop_add_fusion"),
+                                   (600, 40, "sm90_xmma_gemm_f32f32_tf32f32_f32_tn_n"),
+                                   (700, 20, "input_reduce_select_fusion"),
+                                   (800, 10, "Memset")]]
   with gzip.open(path, "wt") as f:
     json.dump({"traceEvents": meta + kernels}, f)
   (line,) = bench.summarize_trace(str(path)).items()
   assert line[0] == "/device:GPU:0/stream"
-  assert line[1]["span_ms"] == 0.5 and line[1]["busy_ms"] == 0.25 and line[1]["events"] == 3
-  assert line[1]["top"] == [["a", 0.2, 2], ["b", 0.1, 1]]
+  assert line[1]["span_ms"] == 0.81 and line[1]["busy_ms"] == 0.32 and line[1]["events"] == 6
+  assert line[1]["top"][:2] == [["loop_add_fusion", 0.2, 2], ["gemm_fusion_dot_3", 0.1, 1]]
+  assert line[1]["classes"] == {"loop_fusion": 0.2, "triton_gemm": 0.1, "cublas_gemm": 0.04,
+                                "reduce_fusion": 0.02, "other": 0.01}
 
 
 def test_profile_adds_trace_summaries_to_the_rows(tmp_path):
