@@ -66,7 +66,8 @@ def _durations(fn: Callable[[], Any], repeats: int) -> list[float]:
 
 
 KERNEL_CLASSES = (  # (class, test on an XLA:GPU kernel name), first match wins
-    ("cublas_gemm", lambda n: "gemm" in n and ("xmma" in n or "cutlass" in n or n.startswith("sm"))),
+    ("cublas_gemm", lambda n: "gemm" in n and (n.startswith("sm") or "xmma" in n
+                                                or "cutlass" in n)),
     ("triton_gemm", lambda n: n.startswith(("gemm_fusion", "triton_gemm"))),
     ("reduce_fusion", lambda n: n.startswith("input_") and "reduce" in n),
     ("loop_fusion", lambda n: n.startswith("loop_")),
