@@ -41,7 +41,11 @@ KPIs, per physics (means over all envs and control steps unless said otherwise):
                                 (termination/nonfinite, incl. a MuJoCo C divergence), action
                                 or reward
 With `both`, each KPI gets mjx - reference, the relative difference and a verdict: pass
-when |mjx - reference| <= max(abs_tol, rel_tol * |reference|) (`--tolerance`).
+when |mjx - reference| <= max(abs_tol, rel_tol * |reference|) (`--tolerance`). Each
+difference also gets its standard error over envs (jackknife, envs paired: both physics
+start every env from the same state with the same commands); a KPI whose tolerance is
+under two standard errors is listed as not resolved: with that many envs the check
+could not tell a difference of the tolerance's size from noise (run more envs).
 """
 
 from __future__ import annotations
@@ -372,19 +376,63 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
   }
 
 
-def compare(mjx_kpis: dict, ref_kpis: dict, tolerances: dict[str, tuple[float, float]]
+KPI_RECORD_KEYS = ("reward", "done", "truncation", "metrics", "action_nonfinite",
+                   "abs_torque")  # the `rollout` records compute_kpis reads
+
+
+def _finite(x: float | None) -> bool:
+  return x is not None and math.isfinite(x)
+
+
+def paired_standard_errors(records: dict, ref_records: dict,
+                           ctrl_dt: float) -> dict[str, float | None]:
+  """Jackknife standard error, over envs, of each KPI's difference records - ref_records.
+  Env i of one run pairs with env i of the other (same initial state and commands), so
+  leaving it out of both keeps the spread the two runs share out of the error. None for
+  one env, or for a KPI that is missing or not finite on a side."""
+  runs = [{k: r[k] for k in KPI_RECORD_KEYS if k in r} for r in (records, ref_records)]
+  num_envs = np.asarray(runs[0]["reward"]).shape[1]
+  if num_envs < 2:
+    return dict.fromkeys(DEFAULT_TOLERANCES)
+
+  def differences(envs: np.ndarray) -> dict[str, float | None]:
+    a, b = (compute_kpis(jax.tree.map(lambda x: np.asarray(x)[:, envs], r), ctrl_dt)
+            for r in runs)
+    return {k: a[k] - b[k] if _finite(a.get(k)) and _finite(b.get(k)) else None
+            for k in DEFAULT_TOLERANCES}
+  left_out = [differences(np.delete(np.arange(num_envs), i)) for i in range(num_envs)]
+  out = {}
+  for key in DEFAULT_TOLERANCES:
+    values = [d[key] for d in left_out]
+    if any(v is None for v in values):
+      out[key] = None
+      continue
+    values = np.asarray(values)
+    out[key] = float(np.sqrt((num_envs - 1) / num_envs
+                             * np.sum((values - values.mean()) ** 2)))
+  return out
+
+
+def compare(mjx_kpis: dict, ref_kpis: dict, tolerances: dict[str, tuple[float, float]],
+            standard_errors: dict[str, float | None] | None = None
             ) -> dict[str, dict[str, Any]]:
-  """Per KPI: both values, mjx - reference, relative difference, tolerance, verdict."""
+  """Per KPI: both values, mjx - reference, relative difference, tolerance, verdict; with
+  `standard_errors` (`paired_standard_errors`) also the difference's standard error and
+  whether the tolerance resolves it (tolerance >= 2 standard errors)."""
   out = {}
   for key, (tol_abs, tol_rel) in tolerances.items():
     a, b = mjx_kpis.get(key), ref_kpis.get(key)
     row = {"mjx": a, "reference": b, "diff": None, "rel_diff": None, "tol_abs": tol_abs,
-           "tol_rel": tol_rel, "verdict": "n/a"}
-    if a is not None and b is not None and math.isfinite(a) and math.isfinite(b):
+           "tol_rel": tol_rel, "verdict": "n/a", "diff_se": None, "resolved": None}
+    if _finite(a) and _finite(b):
       diff = a - b
+      bound = max(tol_abs, tol_rel * abs(b))
       row["diff"] = diff
       row["rel_diff"] = diff / abs(b) if b != 0 else None
-      row["verdict"] = "pass" if abs(diff) <= max(tol_abs, tol_rel * abs(b)) + 1e-12 else "fail"
+      row["verdict"] = "pass" if abs(diff) <= bound + 1e-12 else "fail"
+      se = (standard_errors or {}).get(key)
+      if se is not None:
+        row["diff_se"], row["resolved"] = se, bool(bound + 1e-12 >= 2.0 * se)
     out[key] = row
   return out
 
@@ -453,7 +501,7 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
       "seed": seed, "env_overrides": sets, "randomization": bool(keep_randomization),
       "observation_noise": bool(keep_noise), "episode_length": episode_length,
       "physics": {}, "kpis": {}, "timing_s": {}}
-  trajectories = {}
+  trajectories, kpi_records = {}, {}
   for kind in kinds:
     if progress:
       print(f"[evaluate] {kind}: compiling and running {num_envs} envs x {num_steps} steps",
@@ -467,14 +515,19 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     t2 = time.perf_counter()
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)
+    kpi_records[kind] = {k: records[k] for k in KPI_RECORD_KEYS if k in records}
     result["timing_s"][kind] = {"compile": t1 - t0, "run": t2 - t1}
     if record_trajectories:
       trajectories[kind] = {k: np.asarray(records[k]) for k in TRAJECTORY_FIELDS + ("done",)}
   if physics == "both":
+    standard_errors = paired_standard_errors(kpi_records["mjx"], kpi_records["reference"],
+                                             ctrl_dt)
     result["comparison"] = compare(result["kpis"]["mjx"], result["kpis"]["reference"],
-                                   tolerances)
+                                   tolerances, standard_errors)
     verdicts = [r["verdict"] for r in result["comparison"].values()]
     result["verdict"] = "fail" if "fail" in verdicts else "pass"
+    result["unresolved"] = [k for k, r in result["comparison"].items()
+                            if r["resolved"] is False]
   if record_trajectories:
     result["trajectories"] = trajectories
   return result
@@ -511,7 +564,7 @@ def format_table(result: dict[str, Any]) -> str:
   kinds = list(result["kpis"])
   header = f"{'KPI':<30}" + "".join(f" {k:>11}" for k in kinds)
   if "comparison" in result:
-    header += f" {'diff':>10} {'rel':>8} {'tolerance':>12}  verdict"
+    header += f" {'diff':>10} {'se':>9} {'rel':>8} {'tolerance':>12}  verdict"
   lines.append(header)
   for key in DEFAULT_TOLERANCES:
     name = f"{key} ({KPI_UNITS[key]})" if KPI_UNITS[key] else key
@@ -519,11 +572,15 @@ def format_table(result: dict[str, Any]) -> str:
     if "comparison" in result:
       c = result["comparison"][key]
       tol = f"{c['tol_abs']:g} | {100 * c['tol_rel']:g}%"
-      row += (f" {_fmt(c['diff'], signed=True):>10} {_fmt(c['rel_diff'], percent=True):>8}"
-              f" {tol:>12}  {c['verdict']}")
+      row += (f" {_fmt(c['diff'], signed=True):>10} {_fmt(c.get('diff_se')):>9}"
+              f" {_fmt(c['rel_diff'], percent=True):>8} {tol:>12}  {c['verdict']}")
     lines.append(row)
   if "verdict" in result:
     lines.append(f"verdict: {result['verdict']}")
+  if result.get("unresolved"):
+    lines.append(f"not resolved with {result['num_envs']} envs (tolerance under 2 standard "
+                 f"errors): {', '.join(result['unresolved'])}; a pass there is weak "
+                 "evidence, run more envs (--num-envs)")
   return "\n".join(lines)
 
 

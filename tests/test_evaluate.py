@@ -193,6 +193,9 @@ def test_oli_json_has_kpis_settings_and_verdicts(oli_run):
   assert set(result["comparison"]) == set(KPIS)
   assert all(row["verdict"] == "pass" for row in result["comparison"].values())
   assert result["verdict"] == "pass"
+  assert all(row["diff_se"] is not None for row in result["comparison"].values())
+  assert result["unresolved"] == [k for k, row in result["comparison"].items()
+                                  if not row["resolved"]]
 
 
 def test_reference_at_the_mjx_timestep_follows_the_mjx_trajectory(oli_run):
@@ -290,3 +293,36 @@ def test_kpis_and_verdicts_on_hand_made_records():
   assert rows["lin_vel_error"]["verdict"] == "fail"  # 0.1 m/s > max(0.05, 15% of 0.3)
   assert rows["falls_per_env_minute"]["verdict"] == "fail"
   assert rows["ang_vel_error"]["verdict"] == "pass" and rows["ang_vel_error"]["rel_diff"] is None
+
+
+def _steady_records(lin_vel_error: np.ndarray) -> dict:
+  """Records of envs that never end, with a per-step lin_vel_error [T, N]."""
+  shape = lin_vel_error.shape
+  return {"reward": np.full(shape, 0.5), "done": np.zeros(shape), "truncation": np.zeros(shape),
+          "action_nonfinite": np.zeros(shape, bool), "abs_torque": np.full(shape, 2.0),
+          "metrics": {"kpi/lin_vel_error": lin_vel_error, "kpi/ang_vel_error": np.zeros(shape),
+                      "termination/fall": np.zeros(shape)}}
+
+
+def test_paired_standard_errors_follow_the_per_env_differences():
+  """For a KPI that is a mean over envs, the jackknife error of the paired difference is
+  the sample std of the per-env differences / sqrt(N); the spread both runs share (a
+  per-env offset) cancels; one env gives no error."""
+  rng = np.random.default_rng(0)
+  shared = rng.uniform(0.0, 1.0, size=(1, 8))           # per-env level, in both runs
+  ref = shared + 0.01 * rng.standard_normal((50, 8))
+  mjx = ref + 0.05 + 0.02 * rng.standard_normal((1, 8))  # per-env shift of the lever
+  se = evaluate.paired_standard_errors(_steady_records(mjx), _steady_records(ref), 0.02)
+  per_env = (mjx - ref).mean(axis=0)
+  assert se["lin_vel_error"] == pytest.approx(per_env.std(ddof=1) / np.sqrt(8), rel=1e-9)
+  assert se["lin_vel_error"] < 0.1 * shared.std()        # the shared spread cancels
+  assert se["mean_abs_torque"] == 0.0 and se["falls_per_env_minute"] == 0.0
+  one = evaluate.paired_standard_errors(_steady_records(mjx[:, :1]),
+                                        _steady_records(ref[:, :1]), 0.02)
+  assert set(one.values()) == {None}
+  kpis, ref_kpis = (evaluate.compute_kpis(_steady_records(x), 0.02) for x in (mjx, ref))
+  rows = evaluate.compare(kpis, ref_kpis, {"lin_vel_error": (0.0, 0.0),
+                                           "mean_abs_torque": (1.0, 0.15)}, se)
+  assert rows["lin_vel_error"]["diff_se"] == se["lin_vel_error"]
+  assert rows["lin_vel_error"]["resolved"] is False    # a zero tolerance resolves nothing
+  assert rows["mean_abs_torque"]["resolved"] is True
