@@ -4,6 +4,7 @@
 # does not lose the rest; results (JSON + logs) go to $OUT.
 #   OUT=results bash scripts/bench_gpu.sh levers   # Oli 4096: robot-file vs default physics, levers
 #   OUT=results bash scripts/bench_gpu.sh targets  # Oli 4096 PPO(+PvP), G1 8192 PPO(+PvP)
+#   OUT=results bash scripts/bench_gpu.sh scaling  # Oli at 1024, 4096, 16384 envs
 #   OUT=results bash scripts/bench_gpu.sh peer     # Playground's G1 + Brax PPO, alone, PEER_S s
 #   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
@@ -95,6 +96,11 @@ case "${1:-levers}" in
   targets)
     bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
     bench g1_8192 300 --config $G1 --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
+    ;;
+  scaling)  # the env counts in one process: Oli physics-only, rollout-only and
+    # training rows (PPO, PPO + PvP) with the peak memory at N_LIST envs
+    bench oli_scaling ${SCALING_S:-560} --config $OLI --num-envs ${N_LIST:-1024,4096,16384} \
+      --methods none,pvp --skip env,update
     ;;
   peer)  # alone; its physics-only numbers come first, its training number last
     peer ${PEER_S:-560}
@@ -212,7 +218,7 @@ case "${1:-levers}" in
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
-  *) echo "unknown plan $1 (levers | targets | peer | g1_vs_peer | learner | learner_ab |"\
+  *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
        "precision_learning)"; exit 2 ;;
 esac
