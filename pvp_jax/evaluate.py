@@ -501,7 +501,7 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
       "seed": seed, "env_overrides": sets, "randomization": bool(keep_randomization),
       "observation_noise": bool(keep_noise), "episode_length": episode_length,
       "physics": {}, "kpis": {}, "timing_s": {}}
-  trajectories, kpi_records = {}, {}
+  trajectories, records_by_kind = {}, {}
   for kind in kinds:
     if progress:
       print(f"[evaluate] {kind}: compiling and running {num_envs} envs x {num_steps} steps",
@@ -515,13 +515,13 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     t2 = time.perf_counter()
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)
-    kpi_records[kind] = {k: records[k] for k in KPI_RECORD_KEYS if k in records}
+    records_by_kind[kind] = records
     result["timing_s"][kind] = {"compile": t1 - t0, "run": t2 - t1}
     if record_trajectories:
       trajectories[kind] = {k: np.asarray(records[k]) for k in TRAJECTORY_FIELDS + ("done",)}
   if physics == "both":
-    standard_errors = paired_standard_errors(kpi_records["mjx"], kpi_records["reference"],
-                                             ctrl_dt)
+    standard_errors = paired_standard_errors(records_by_kind["mjx"],
+                                             records_by_kind["reference"], ctrl_dt)
     result["comparison"] = compare(result["kpis"]["mjx"], result["kpis"]["reference"],
                                    tolerances, standard_errors)
     verdicts = [r["verdict"] for r in result["comparison"].values()]

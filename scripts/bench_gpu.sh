@@ -206,12 +206,12 @@ case "${1:-levers}" in
     # run's per-seed metrics and configs come back in $OUT/<dtype>/ (compare them with
     # `python -m pvp_jax.plot`).
     for dtype in float32 bfloat16; do
-      train_run /tmp/precision_$dtype ${TRAIN_S:-270} --config $OLI --config.srl.method=pvp \
+      run=/tmp/precision_$dtype
+      train_run $run ${TRAIN_S:-270} --config $OLI --config.srl.method=pvp \
         --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
         --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
         --config.checkpoint.every=50 --config.checkpoint.keep=1
-      mkdir -p "$out/$dtype" && cp /tmp/precision_$dtype/*.json \
-        /tmp/precision_$dtype/metrics.jsonl "$out/$dtype/"
+      mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
     done
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)

@@ -254,9 +254,9 @@ def test_spr_loss_uses_valid_windows_and_ema_target():
 
 @pytest.mark.parametrize("name", ["pvp", "simsiam", "spr", "vae"])
 def test_srl_layers_compute_in_the_networks_dtype(name):
-  """With network.compute_dtype bfloat16 every matmul of the method's own layers takes
-  bf16 operands (the encoder here stays float32), and the loss differs from float32's
-  by bf16 rounding only."""
+  """With network.compute_dtype bfloat16 the method's own layers run bf16 matmuls
+  (forward and backward) while the encoder here stays float32, and the loss differs from
+  float32's by bf16 rounding only."""
   cfg = tiny_config(name)
   cfg.srl.pvp.predictor_hidden = cfg.srl.simsiam.predictor_hidden = 16
   methods = {d: make_method(cfg.srl, compute_dtype=d) for d in ("float32", "bfloat16")}
