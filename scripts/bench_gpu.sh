@@ -9,7 +9,7 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
-#   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: the learner f32 vs bf16, bf16 training
+#   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: training per method, f32 vs bf16
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP curves, f32 vs bf16, 4 seeds
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
@@ -192,13 +192,12 @@ case "${1:-levers}" in
       $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
-  precision)  # Oli 4096: update-only rows with float32 and bfloat16 networks (the SRL
-    # layers follow network.compute_dtype), then training rows with bfloat16 networks
-    bench oli_update_precision ${PRECISION_UPDATE_S:-200} --config $OLI --num-envs ${N_OLI:-4096} \
-      --methods none,pvp --skip env,rollout,physics,train \
-      --variant "default" --variant "bf16 network.compute_dtype=bfloat16"
-    bench oli_train_bf16 ${PRECISION_TRAIN_S:-200} --config $OLI --num-envs ${N_OLI:-4096} \
-      --methods none,pvp --skip env,rollout,physics,update --set network.compute_dtype=bfloat16
+  precision)  # Oli 4096, one process: training rows per SRL method (PPO first) with float32
+    # networks, then with bfloat16 networks (the SRL layers follow network.compute_dtype);
+    # each variant starts with its physics-only row
+    bench oli_train_precision ${PRECISION_S:-540} --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,update \
+      --variant "float32" --variant "bf16 network.compute_dtype=bfloat16"
     ;;
   precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + PvP on
     # Oli velocity, one training CLI run per precision with 4 seeds vmapped (N_SEED_ENVS
