@@ -25,6 +25,7 @@ Conventions (documented decisions):
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
 from collections.abc import Sequence
@@ -75,7 +76,11 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
       physics=dict(iterations=ml_collections.config_dict.placeholder(int),
                    ls_iterations=ml_collections.config_dict.placeholder(int),
                    cone="pyramidal", jacobian="auto", impl="jax",
-                   self_collisions=True),   # False keeps only the floor <pair>s
+                   self_collisions=True,    # False keeps only the floor <pair>s
+                   # matmul precision of the MJX step (a jax.default_matmul_precision
+                   # value, e.g. "highest": full float32 instead of TF32 on NVIDIA GPUs);
+                   # None keeps the process's JAX setting
+                   matmul_precision=ml_collections.config_dict.placeholder(str)),
       action_clip=100.0,          # deploy clips actions and observations to +-100
       obs_clip=100.0,
       history_length=5,           # proprio frames, newest first
@@ -124,6 +129,7 @@ PHYSICS_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
 PHYSICS_JACOBIANS = {"auto": mujoco.mjtJacobian.mjJAC_AUTO,
                      "dense": mujoco.mjtJacobian.mjJAC_DENSE,
                      "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
+PHYSICS_MATMUL_PRECISIONS = ("default", "high", "highest", "tensorfloat32", "float32")
 
 
 def resolve_jacobian(name: str, backend: str) -> mujoco.mjtJacobian:
@@ -210,6 +216,9 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   _check(isinstance(ph.self_collisions, bool), "physics.self_collisions", ph.self_collisions,
          "True or False")
   _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
+  _check(ph.matmul_precision is None or ph.matmul_precision in PHYSICS_MATMUL_PRECISIONS,
+         "physics.matmul_precision", ph.matmul_precision,
+         f"None (JAX's setting) or one of {list(PHYSICS_MATMUL_PRECISIONS)}")
   _check(cfg.action_clip > 0, "action_clip", cfg.action_clip, "> 0")
   _check(cfg.obs_clip > 0, "obs_clip", cfg.obs_clip, "> 0")
   _check(isinstance(cfg.history_length, int) and cfg.history_length >= 1,
@@ -548,8 +557,12 @@ class VelocityEnv(brax_base.Env):
 
   def simulate(self, data: mjx.Data) -> mjx.Data:
     """The physics of one control step (n_substeps mjx.step with ctrl held); a
-    subclass may replace it, e.g. by a MuJoCo C reference at another timestep."""
-    return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: mjx.step(self.sys, d), data)
+    subclass may replace it, e.g. by a MuJoCo C reference at another timestep.
+    JAX's default matmul precision is TF32 on NVIDIA GPUs (not on the CPU, where the
+    1 kHz check runs), so `physics.matmul_precision` can pin it for the step alone."""
+    precision = self._cfg.physics.matmul_precision
+    with (jax.default_matmul_precision(precision) if precision else contextlib.nullcontext()):
+      return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: mjx.step(self.sys, d), data)
 
   # -------------------------------------------------------------- episode state
 

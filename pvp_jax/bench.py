@@ -151,22 +151,19 @@ def _peak_memory_gb() -> float | None:
 
 def physics_only(env, num_envs: int, repeats: int, action_std: float | None,
                  steps: int = 20) -> tuple[float, float] | None:
-  """(env steps/s, compile s) of the bare MJX physics: n_substeps mjx.step per env
-  step with the actuator targets of random actions; None for an env without MJX."""
-  from mujoco import mjx  # noqa: PLC0415
-  if not all(hasattr(env, a) for a in ("sys", "n_substeps", "ctrl_from_action")):
+  """(env steps/s, compile s) of the bare MJX physics: the env's `simulate` (n_substeps
+  mjx.step) per env step with the actuator targets of random actions; None for an env
+  without MJX."""
+  if not all(hasattr(env, a) for a in ("simulate", "ctrl_from_action")):
     return None
-  model = env.sys
   reset_state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
-  substeps = int(env.n_substeps)
-  step = jax.vmap(mjx.step, (None, 0))
+  simulate = jax.vmap(env.simulate)
 
   @jax.jit
   def run(d, key):
     def body(d, k):
       ctrl = env.ctrl_from_action(_actions(k, (num_envs, env.action_size), action_std))
-      d = jax.lax.fori_loop(0, substeps, lambda _, x: step(model, x), d.replace(ctrl=ctrl))
-      return d, None
+      return simulate(d.replace(ctrl=ctrl)), None
     return jax.lax.scan(body, d, jax.random.split(key, steps))[0]
 
   box = {"d": reset_state.pipeline_state, "key": jax.random.PRNGKey(1)}

@@ -9,7 +9,7 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_vs_peer  # G1 8192 PPO+PvP / PPO, then the peer
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
-#   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: training per method, f32 vs bf16
+#   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: physics TF32 vs f32, training per method f32 vs bf16
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP curves, f32 vs bf16, 4 seeds
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
@@ -192,11 +192,14 @@ case "${1:-levers}" in
       $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
-  precision)  # Oli 4096, one process: training rows per SRL method (PPO first) with float32
-    # networks, then with bfloat16 networks (the SRL layers follow network.compute_dtype);
-    # each variant starts with its physics-only row
-    bench oli_train_precision ${PRECISION_S:-540} --config $OLI --num-envs ${N_OLI:-4096} \
-      --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,update \
+  precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
+    # GPUs) and with full float32 physics, then, in one process, training rows per SRL
+    # method (PPO first) with float32 networks and with bfloat16 networks (the SRL layers
+    # follow network.compute_dtype)
+    bench oli_physics_precision 90 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
+      --variant "default" --variant "physics_highest $P.matmul_precision=highest"
+    bench oli_train_precision ${PRECISION_S:-450} --config $OLI --num-envs ${N_OLI:-4096} \
+      --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,physics,update \
       --variant "float32" --variant "bf16 network.compute_dtype=bfloat16"
     ;;
   precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + PvP on

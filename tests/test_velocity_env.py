@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 import types
 
 import jax
@@ -67,6 +68,7 @@ def test_registry_has_the_three_tasks():
     (dict(privileged=dict(height_samples=True)), "privileged.height_samples"),
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
     (dict(physics=dict(iterations=0)), "physics.iterations"),
+    (dict(physics=dict(matmul_precision="fp64")), "physics.matmul_precision"),
 ])
 def test_out_of_range_values_fail_naming_the_key(overrides, match):
   with pytest.raises(ValueError, match=match.replace(".", r"\.")):
@@ -493,6 +495,17 @@ def test_physics_options_reach_the_model():
       '</worldbody></mujoco>')
   velocity.apply_physics_options(damped, envs.default_config(OLI))
   assert not damped.opt.disableflags & eulerdamp
+
+
+def test_physics_matmul_precision_pins_every_dot_of_the_step():
+  """On NVIDIA GPUs JAX's default matmul precision is TF32; the setting reaches every
+  dot of the MJX step (lowered only: the precision is fixed at trace time)."""
+  env = envs.make(OLI, physics=dict(matmul_precision="highest"))
+  data = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).pipeline_state
+  text = jax.jit(env.simulate).lower(data).as_text()
+  precisions = re.findall(r"stablehlo\.dot_general.*?precision = \[(\w+), (\w+)\]", text)
+  assert len(precisions) == text.count("stablehlo.dot_general") > 10
+  assert set(precisions) == {("HIGHEST", "HIGHEST")}
 
 
 # ------------------------------------------------------------------ every task
