@@ -222,8 +222,8 @@ class Trainer:
     return SRLDims(self.net.critic_dim, self.net.value_feature_dim, self.net.action_dim)
 
   def _student_optimizer(self):
-    return tsd.make_student_optimizer(float(self.config.tsd.student_lr),
-                                      float(self.config.tsd.max_grad_norm))
+    return ppo.make_optimizer(float(self.config.tsd.student_lr),
+                              float(self.config.tsd.max_grad_norm))
 
   # ---- sharding
   def _state_shardings(self, state: TrainState):

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import optax
 
 from pvp_jax.networks import ActorCritic
 
@@ -41,7 +40,3 @@ def distill_loss(net: ActorCritic, params: dict, proprio: jax.Array,
   """Mean squared error to the teacher's (stop-gradient) mean action."""
   diff = student_mean(net, params, proprio) - jax.lax.stop_gradient(teacher_action)
   return jnp.mean(diff ** 2)
-
-
-def make_student_optimizer(learning_rate: float, max_grad_norm: float):
-  return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(learning_rate))
