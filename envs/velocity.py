@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import math
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -99,7 +100,9 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
                   base_height_target=stand_height,
                   soft_joint_pos_limit_factor=0.9, soft_joint_vel_limit_factor=0.9,
                   joint_vel_limit=joint_vel_limit,   # 0: the robot's VELOCITY_LIMIT
-                  joint_deviation_joints=()),        # empty: all joints
+                  # regular expressions (Isaac Lab style, full match) of the joints
+                  # whose deviation is penalised; empty: all joints
+                  joint_deviation_joints=()),
       termination=dict(min_base_height=0.55 * stand_height, max_tilt=1.0),
       reset=dict(yaw_range=math.pi, joint_pos_noise=0.0),
       domain_randomization=randomization.default_randomization_config(),
@@ -258,9 +261,15 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
          "reward.joint_vel_limit", r.joint_vel_limit,
          "> 0 rad/s, or 0 when the robot publishes constants.VELOCITY_LIMIT"
          + ("" if has_velocity_limits else f" (robot {cfg.robot!r} does not)"))
-  unknown = [n for n in r.joint_deviation_joints if n not in spec.joint_names]
-  _check(not unknown, "reward.joint_deviation_joints", tuple(r.joint_deviation_joints),
-         f"joint names of {spec.name}: {list(spec.joint_names)}")
+  patterns = tuple(r.joint_deviation_joints)
+  for pattern in patterns:
+    try:
+      matched = any(re.fullmatch(pattern, n) for n in spec.joint_names)
+    except (re.error, TypeError) as e:
+      _fail("reward.joint_deviation_joints", patterns, f"regular expressions ({pattern!r}: {e})")
+    _check(matched, "reward.joint_deviation_joints", patterns,
+           f"regular expressions that each fully match a joint name of {spec.name} "
+           f"({pattern!r} matches none): {list(spec.joint_names)}")
   t = cfg.termination
   _check(0 < t.min_base_height < r.base_height_target, "termination.min_base_height",
          t.min_base_height, f"(0, reward.base_height_target={r.base_height_target})")
@@ -378,9 +387,10 @@ class VelocityEnv(brax_base.Env):
              else np.full(m.nu, cfg.reward.joint_vel_limit))
     self._soft_vel_limit = jp.asarray(limit * cfg.reward.soft_joint_vel_limit_factor,
                                       dtype=jp.float32)
-    names = cfg.reward.joint_deviation_joints
-    self._deviation_mask = jp.asarray([1.0 if (not names or n in names) else 0.0
-                                       for n in spec.joint_names])
+    patterns = tuple(cfg.reward.joint_deviation_joints)
+    self._deviation_mask = jp.asarray(
+        [1.0 if not patterns or any(re.fullmatch(p, n) for p in patterns) else 0.0
+         for n in spec.joint_names])
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     if floor < 0:
       planes = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and

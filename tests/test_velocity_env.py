@@ -64,6 +64,8 @@ def test_registry_has_the_three_tasks():
     (dict(reward=dict(scales=dict(base_height=0.5))), "reward.scales.base_height"),
     (dict(reward=dict(joint_deviation_joints=("no_such_joint",))),
      "reward.joint_deviation_joints"),
+    (dict(reward=dict(joint_deviation_joints=("waist_(yaw",))),
+     "reward.joint_deviation_joints"),
     (dict(termination=dict(max_tilt=4.0)), "termination.max_tilt"),
     (dict(privileged=dict(height_samples=True)), "privileged.height_samples"),
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
@@ -170,6 +172,19 @@ def test_env_reward_wiring_on_constructed_state():
                              (0.5 - constants.STAND_BASE_HEIGHT)**2, rtol=1e-5)
   np.testing.assert_allclose(terms["tracking_lin_vel"], 1.0)
   np.testing.assert_allclose(terms["joint_acc"], np.sum((qvel / 0.01)**2), rtol=1e-4)
+
+
+def test_joint_deviation_joints_are_full_match_regular_expressions():
+  """Isaac Lab style groups: hip roll / yaw, the waist and the arms, not the sagittal legs."""
+  patterns = ("(left|right)_hip_(roll|yaw)_joint", "waist_.+",
+              "(left|right)_(shoulder|elbow|wrist)_.+")
+  env = envs.make(OLI, reward=dict(joint_deviation_joints=patterns))
+  names = [n for n, w in zip(env._spec.joint_names, np.asarray(env._deviation_mask)) if w]
+  assert len(names) == 4 + 3 + 14 and "head_yaw_joint" not in names
+  assert not any(k in n for n in names for k in ("hip_pitch", "knee", "ankle"))
+  # a full match: "waist_yaw" alone names no joint
+  with pytest.raises(ValueError, match="'waist_yaw' matches none"):
+    envs.make(OLI, reward=dict(joint_deviation_joints=("waist_yaw",)))
 
 
 def _numpy_terms(env, prev, cur, action):
