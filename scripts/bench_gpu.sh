@@ -41,6 +41,9 @@ G1=experiments/g1_velocity.py
 P=env.overrides.physics
 ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the robot files'
 PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
+# Isaac Lab's G1 joint-deviation groups (hip roll / yaw, waist, arms; the sagittal leg
+# joints a gait needs are left free): g1_policy adds them with G1_POSTURE=1
+POSTURE="env.overrides.reward.joint_deviation_joints=('(left|right)_hip_(roll|yaw)_joint','waist_.+','(left|right)_(shoulder|elbow|wrist)_.+')"
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   local name=$1 limit=$2 dest rounds="--rounds ${ROUNDS:-3}"; shift 2
@@ -182,14 +185,16 @@ case "${1:-levers}" in
     ;;
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
     # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI at G1_CAPS (default
-    # the peer's solver caps, 3 / 5 iterations), then its policy, configs and metrics in
+    # the peer's solver caps, 3 / 5 iterations; G1_POSTURE=1: the deviation penalty on
+    # POSTURE's joints only), then its policy, configs and metrics in
     # $OUT/g1_pvp/ (the checkpoints hold 8192 env states, too large to come back).
     # RESUME=1 continues the run of an earlier call on the same warm machine.
     run=/tmp/g1_pvp
     train_run $run ${TRAIN_S:-540} --config $G1 --config.srl.method=pvp \
       --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False --config.log.every=10 \
       --config.checkpoint.every=20 --config.checkpoint.keep=1 \
-      $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-}
+      $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} \
+      ${G1_POSTURE:+--config.$POSTURE}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
