@@ -187,6 +187,12 @@ def _fail(key: str, value: Any, allowed: str) -> None:
   raise ValueError(f"velocity config: {key}={value!r} is out of range; allowed: {allowed}")
 
 
+def joint_pattern_matches(patterns: Sequence[str], joint_names: Sequence[str]) -> np.ndarray:
+  """[pattern, joint] booleans: which joints each regular expression fully matches."""
+  return np.array([[re.fullmatch(p, n) is not None for n in joint_names] for p in patterns],
+                  dtype=bool).reshape(len(patterns), len(joint_names))
+
+
 def _check(cond: bool, key: str, value: Any, allowed: str) -> None:
   if not cond:
     _fail(key, value, allowed)
@@ -262,12 +268,13 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
          "> 0 rad/s, or 0 when the robot publishes constants.VELOCITY_LIMIT"
          + ("" if has_velocity_limits else f" (robot {cfg.robot!r} does not)"))
   patterns = tuple(r.joint_deviation_joints)
-  for pattern in patterns:
-    try:
-      matched = any(re.fullmatch(pattern, n) for n in spec.joint_names)
-    except (re.error, TypeError) as e:
-      _fail("reward.joint_deviation_joints", patterns, f"regular expressions ({pattern!r}: {e})")
-    _check(matched, "reward.joint_deviation_joints", patterns,
+  try:
+    matches = joint_pattern_matches(patterns, spec.joint_names)
+  except (re.error, TypeError) as e:
+    _fail("reward.joint_deviation_joints", patterns,
+          f"regular expressions ({getattr(e, 'pattern', patterns)!r}: {e})")
+  for pattern, row in zip(patterns, matches):
+    _check(row.any(), "reward.joint_deviation_joints", patterns,
            f"regular expressions that each fully match a joint name of {spec.name} "
            f"({pattern!r} matches none): {list(spec.joint_names)}")
   t = cfg.termination
@@ -389,8 +396,8 @@ class VelocityEnv(brax_base.Env):
                                       dtype=jp.float32)
     patterns = tuple(cfg.reward.joint_deviation_joints)
     self._deviation_mask = jp.asarray(
-        [1.0 if not patterns or any(re.fullmatch(p, n) for p in patterns) else 0.0
-         for n in spec.joint_names])
+        joint_pattern_matches(patterns, spec.joint_names).any(axis=0) if patterns
+        else np.ones(len(spec.joint_names)), dtype=jp.float32)
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     if floor < 0:
       planes = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and
