@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import jax.numpy as jp
 
-# Term names in the order of the paper's table, then `termination` (not in the table;
-# weight 0 by default); the config's `reward.scales` holds exactly these keys.
+# Term names in the order of the paper's table, then `termination` and `feet_phase` (not
+# in the table; weight 0 by default); the config's `reward.scales` holds exactly these keys.
 REWARD_TERMS = (
     "tracking_lin_vel",
     "tracking_ang_vel",
@@ -26,6 +26,7 @@ REWARD_TERMS = (
     "joint_pos_limits",
     "joint_vel_limits",
     "termination",
+    "feet_phase",
 )
 
 
@@ -111,3 +112,21 @@ def termination(fall: jp.ndarray) -> jp.ndarray:
   policy whose steps are net negative gains by falling early (Isaac Lab's velocity
   tasks weight it -200, MuJoCo Playground's G1 joystick -100, both times ctrl_dt)."""
   return fall.astype(jp.float32)
+
+
+def swing_height(phase: jp.ndarray, height: float) -> jp.ndarray:
+  """Target lift of a foot at its gait phase (in [0, 1)): a half-sine of amplitude
+  `height` over the swing half [0, 0.5), 0 over the stance half."""
+  return height * jp.clip(jp.sin(2.0 * jp.pi * phase), 0.0, None)
+
+
+def feet_phase(feet_lift: jp.ndarray, feet_gait_phase: jp.ndarray, height: float,
+               sigma: float, commanded: jp.ndarray) -> jp.ndarray:
+  """exp(-sum_f (lift_f - swing_height(phase_f))^2 / (2 sigma^2)) while a motion is
+  commanded, else 0: the feet step to the gait clock the policy observes (the gait term
+  of the state). Lift is the foot's height above the ground minus its height in the
+  stand pose. Without it nothing rewards the observed clock, and a policy can track
+  slow commands by shuffling (MuJoCo Playground's G1 joystick weights its `feet_phase`
+  term 1.0)."""
+  err = jp.sum(jp.square(feet_lift - swing_height(feet_gait_phase, height)))
+  return jp.where(commanded, jp.exp(-err / (2.0 * sigma**2)), 0.0)

@@ -14,6 +14,9 @@ Conventions (documented decisions):
   `metrics['reward/<term>']` holds that contribution and `reward` is their sum.
 - Base height is a penalty (weight -0.5) on (h - h*)^2; the table's +0.5 would reward
   leaving the target. Action smoothness uses the second difference a_t - 2a_{t-1} + a_{t-2}.
+  Two terms beyond the table weigh 0 by default: `termination` (a fall cost) and
+  `feet_phase` (feet lift to the observed gait clock, scored at the clock's phase after
+  the step; the left foot at the phase, the right one `gait.offset` later).
 - Episode start inside `step` is detected from `pipeline_state.time == 0`: Brax's
   AutoResetWrapper restores only pipeline_state and obs (not info), so the env resets its
   own info (last actions, command timer, gait phase) there and takes the command from the
@@ -50,6 +53,7 @@ FRAME_TERMS = ("base_ang_vel", "projected_gravity", "velocity_commands", "joint_
                "joint_vel", "actions")
 GAIT_SIZE = 5
 MASS_OFFSETS_SIZE = 4  # base mass offset (kg) + base CoM offset (m, 3)
+FEET_PHASE_MIN_COMMAND = 0.01  # |command| above which a motion is commanded
 METRIC_KPIS = ("kpi/lin_vel_error", "kpi/ang_vel_error")
 METRIC_TERMINATIONS = ("termination/fall", "termination/nonfinite")
 
@@ -61,7 +65,7 @@ def _reward_scales() -> dict[str, float]:
               lin_vel_z=-2e-3, ang_vel_xy=-0.15, action_smoothness=-2.5e-3,
               joint_vel=-1e-3, joint_acc=-5e-7, joint_deviation=-0.1,
               joint_power=-2.5e-7, joint_torque=-4e-7, joint_pos_limits=-0.2,
-              joint_vel_limits=-0.025, termination=0.0)
+              joint_vel_limits=-0.025, termination=0.0, feet_phase=0.0)
 
 
 def base_config(robot: str, ctrl_dt: float, stand_height: float,
@@ -97,6 +101,7 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
                    ang_vel_yaw=(-1.0, 1.0), standing_fraction=0.1),
       reward=dict(scales=_reward_scales(), scale_by_ctrl_dt=True,
                   tracking_lin_vel_sigma=0.35, tracking_ang_vel_sigma=0.35,
+                  feet_phase_sigma=0.07,    # m; 2 sigma^2 = 0.01 m^2, as Playground's
                   base_height_target=stand_height,
                   soft_joint_pos_limit_factor=0.9, soft_joint_vel_limit_factor=0.9,
                   joint_vel_limit=joint_vel_limit,   # 0: the robot's VELOCITY_LIMIT
@@ -250,9 +255,9 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   _check(0 <= c.standing_fraction <= 1, "command.standing_fraction", c.standing_fraction,
          "[0, 1]")
   r = cfg.reward
-  tracking = ("tracking_lin_vel", "tracking_ang_vel")
+  positive = ("tracking_lin_vel", "tracking_ang_vel", "feet_phase")
   for k, w in r.scales.items():
-    if k in tracking:
+    if k in positive:
       _check(w >= 0, f"reward.scales.{k}", w, ">= 0 (a tracking reward)")
     else:
       _check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
@@ -260,6 +265,7 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
          r.tracking_lin_vel_sigma, "> 0")
   _check(r.tracking_ang_vel_sigma > 0, "reward.tracking_ang_vel_sigma",
          r.tracking_ang_vel_sigma, "> 0")
+  _check(r.feet_phase_sigma > 0, "reward.feet_phase_sigma", r.feet_phase_sigma, "> 0 m")
   _check(r.base_height_target > 0, "reward.base_height_target", r.base_height_target, "> 0")
   for k in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor"):
     _check(0 < r[k] <= 1, f"reward.{k}", r[k], "(0, 1]")
@@ -411,6 +417,12 @@ class VelocityEnv(brax_base.Env):
     key = m.keyframe(spec.stand_keyframe)
     self._init_qpos = np.array(key.qpos)
     self._init_qpos[np.asarray(joint_qpos_indices(m, spec))] = spec.default_joint_pos
+    feet = [m.body(b).id for b in spec.feet_bodies]
+    self._feet = jp.asarray(feet)
+    stand = mujoco.MjData(m)
+    stand.qpos[:] = self._init_qpos
+    mujoco.mj_kinematics(m, stand)   # the stand pose has its feet on the plane z = 0
+    self._stand_feet_z = jp.asarray(stand.xpos[feet, 2], dtype=jp.float32)
     self._resample_steps = int(round(cfg.command.resample_time / cfg.ctrl_dt))
     push = cfg.domain_randomization.push_interval_s
     self._push_steps = (int(round(push[0] / cfg.ctrl_dt)), int(round(push[1] / cfg.ctrl_dt)))
@@ -527,16 +539,19 @@ class VelocityEnv(brax_base.Env):
     q = self._measure(data)
     fall = (q["base_height"] < cfg.termination.min_base_height) | (
         q["projected_gravity"][2] > -math.cos(cfg.termination.max_tilt))
+    # The gait clock advances with the physics, so the feet are rewarded against the
+    # phase of the state they reached (the phase the next observation shows).
+    freq = self._gait_frequency(command)
+    info["gait_phase"] = jp.mod(info["gait_phase"] + freq * cfg.ctrl_dt, 1.0)
     terms = self._reward_terms(q, data0.qvel[self._qvel_idx], command, action,
-                               info["last_action"], info["last_last_action"], fall)
+                               info["last_action"], info["last_last_action"], fall,
+                               info["gait_phase"])
     dt_factor = cfg.ctrl_dt if cfg.reward.scale_by_ctrl_dt else 1.0
     weighted = {k: cfg.reward.scales[k] * v * dt_factor for k, v in terms.items()}
     reward = sum(weighted.values())
     finite = jp.all(jp.isfinite(data.qpos)) & jp.all(jp.isfinite(data.qvel))
 
-    # Next command, gait phase and action memory.
-    freq = self._gait_frequency(command)
-    info["gait_phase"] = jp.mod(info["gait_phase"] + freq * cfg.ctrl_dt, 1.0)
+    # Next command and action memory.
     left = info["command_steps_left"] - 1
     resample = left <= 0
     info["command"] = jp.where(resample, self.sample_command(k_cmd), command)
@@ -654,6 +669,7 @@ class VelocityEnv(brax_base.Env):
     rot = data.xmat[self._root]
     pos = data.xpos[self._root]
     site_rot = data.site_xmat[self._imu_site]
+    feet = data.xpos[self._feet]
     return dict(
         lin_vel=rot.T @ data.qvel[0:3],            # free joint: world-frame linear vel
         ang_vel=data.qvel[3:6],                    # free joint: body-frame angular vel
@@ -663,11 +679,13 @@ class VelocityEnv(brax_base.Env):
         joint_pos=data.qpos[self._qpos_idx],
         joint_vel=data.qvel[self._qvel_idx],
         torque=data.actuator_force,
+        feet_lift=feet[:, 2] - self._terrain_height(feet[:, :2]) - self._stand_feet_z,
     )
 
   def _reward_terms(self, q, last_qvel, command, action, last_action,
-                    last_last_action, fall) -> dict[str, jax.Array]:
-    r = self._cfg.reward
+                    last_last_action, fall, gait_phase) -> dict[str, jax.Array]:
+    r, g = self._cfg.reward, self._cfg.gait
+    feet_gait_phase = jp.mod(gait_phase + jp.array([0.0, g.offset]), 1.0)
     return dict(
         tracking_lin_vel=rewards.tracking_lin_vel(q["lin_vel"], command,
                                                   r.tracking_lin_vel_sigma),
@@ -687,6 +705,9 @@ class VelocityEnv(brax_base.Env):
                                                   self._soft_upper),
         joint_vel_limits=rewards.joint_vel_limits(q["joint_vel"], self._soft_vel_limit),
         termination=rewards.termination(fall),
+        feet_phase=rewards.feet_phase(q["feet_lift"], feet_gait_phase, g.height,
+                                      r.feet_phase_sigma,
+                                      jp.linalg.norm(command) > FEET_PHASE_MIN_COMMAND),
     )
 
   # -------------------------------------------------------------- observations

@@ -36,7 +36,8 @@ def _frames(obs_state, layout, term, history):
 
 @pytest.fixture(scope="module")
 def oli():
-  env = envs.make(OLI, privileged=PRIVILEGED_EXTRAS)
+  # feet_phase weighted (0 by default) so that the reference test checks it
+  env = envs.make(OLI, privileged=PRIVILEGED_EXTRAS, reward=dict(scales=dict(feet_phase=1.0)))
   keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
   wrapped = training.wrap(env, episode_length=EPISODE_LENGTH,
                           randomization_fn=functools.partial(env.randomization_fn, rng=keys))
@@ -62,6 +63,8 @@ def test_registry_has_the_three_tasks():
     (dict(command=dict(standing_fraction=1.5)), "command.standing_fraction"),
     (dict(command=dict(lin_vel_x=(1.0, -1.0))), "command.lin_vel_x"),
     (dict(reward=dict(scales=dict(base_height=0.5))), "reward.scales.base_height"),
+    (dict(reward=dict(scales=dict(feet_phase=-1.0))), "reward.scales.feet_phase"),
+    (dict(reward=dict(feet_phase_sigma=0.0)), "reward.feet_phase_sigma"),
     (dict(reward=dict(joint_deviation_joints=("no_such_joint",))),
      "reward.joint_deviation_joints"),
     (dict(reward=dict(joint_deviation_joints=("waist_(yaw",))),
@@ -144,6 +147,12 @@ def test_reward_functions_match_hand_computed_values():
   np.testing.assert_allclose(rewards.joint_pos_limits(q, lo, hi), 0.1 + 0.1, rtol=1e-5)
   np.testing.assert_allclose(rewards.joint_vel_limits(qd, jp.array([0.5, 3.0])), 0.5,
                              rtol=1e-6)
+  # swing over the first half of the cycle, peak at a quarter; stance over the second
+  np.testing.assert_allclose(rewards.swing_height(jp.array([0.0, 0.25, 0.5, 0.75]), 0.1),
+                             [0.0, 0.1, 0.0, 0.0], atol=1e-7)
+  lift, phase = jp.array([0.1, 0.02]), jp.array([0.25, 0.75])
+  np.testing.assert_allclose(rewards.feet_phase(lift, phase, 0.1, 0.05, jp.array(True)),
+                             math.exp(-0.02**2 / (2 * 0.05**2)), rtol=1e-6)
 
 
 def test_env_reward_wiring_on_constructed_state():
@@ -157,10 +166,13 @@ def test_env_reward_wiring_on_constructed_state():
   half = 0.5 * (ranges[:, 1] - ranges[:, 0])
   from robots.oli import constants
   qvel = np.asarray(constants.VELOCITY_LIMIT) * 1.0   # 10% above the soft limits
+  lift = 0.12 * np.sin(2 * np.pi * 0.2) + 0.03   # left foot in swing, 3 cm above its target
   q = dict(lin_vel=jp.zeros(3), ang_vel=jp.zeros(3), base_height=jp.array(0.5),
-           joint_pos=jp.asarray(qpos), joint_vel=jp.asarray(qvel), torque=jp.ones(n))
-  terms = env._reward_terms(q, jp.zeros(n), jp.zeros(3), jp.zeros(n), jp.zeros(n),
-                            jp.zeros(n), jp.array(True))
+           joint_pos=jp.asarray(qpos), joint_vel=jp.asarray(qvel), torque=jp.ones(n),
+           feet_lift=jp.array([lift, 0.0]))
+  args = (q, jp.zeros(n), jp.array([0.5, 0.0, 0.0]), jp.zeros(n), jp.zeros(n), jp.zeros(n),
+          jp.array(True), jp.array(0.2))   # the right foot at phase 0.7: stance
+  terms = env._reward_terms(*args)
   assert set(terms) == set(rewards.REWARD_TERMS)
   assert float(terms["termination"]) == 1.0
   np.testing.assert_allclose(terms["joint_pos_limits"], np.sum(0.05 + 0.1 * half), rtol=1e-4)
@@ -170,7 +182,11 @@ def test_env_reward_wiring_on_constructed_state():
                              abs(qpos[i] - spec.default_joint_pos[i]), rtol=1e-5)
   np.testing.assert_allclose(terms["base_height"],
                              (0.5 - constants.STAND_BASE_HEIGHT)**2, rtol=1e-5)
-  np.testing.assert_allclose(terms["tracking_lin_vel"], 1.0)
+  np.testing.assert_allclose(terms["tracking_lin_vel"], np.exp(-0.25 / (2 * 0.35**2)),
+                             rtol=1e-5)
+  np.testing.assert_allclose(terms["feet_phase"], np.exp(-0.03**2 / (2 * 0.07**2)), rtol=1e-5)
+  standing = env._reward_terms(*args[:2], jp.zeros(3), *args[3:])
+  assert float(standing["feet_phase"]) == 0.0   # no gait reward for a standing command
   np.testing.assert_allclose(terms["joint_acc"], np.sum((qvel / 0.01)**2), rtol=1e-4)
 
 
@@ -208,6 +224,16 @@ def _numpy_terms(env, prev, cur, action):
   lo, hi = mid - 0.9 * half, mid + 0.9 * half
   from robots.oli import constants
   vlim = 0.9 * np.asarray(constants.VELOCITY_LIMIT)
+  feet = [m.body(b).id for b in spec.feet_bodies]
+  stand = mujoco.MjData(m)
+  stand.qpos[:] = m.keyframe(spec.stand_keyframe).qpos
+  stand.qpos[qi] = spec.default_joint_pos
+  mujoco.mj_kinematics(m, stand)
+  lift = np.asarray(d1.xpos[feet, 2]) - stand.xpos[feet, 2]
+  phase = (float(cur.info["gait_phase"]) + np.array([0.0, cfg.gait.offset])) % 1.0
+  swing = cfg.gait.height * np.clip(np.sin(2 * np.pi * phase), 0, None)
+  feet_phase = (np.exp(-np.sum((lift - swing)**2) / (2 * r.feet_phase_sigma**2))
+                if np.linalg.norm(cmd) > 0.01 else 0.0)
   return dict(
       tracking_lin_vel=np.exp(-np.sum((lin[:2] - cmd[:2])**2) / (2 * r.tracking_lin_vel_sigma**2)),
       tracking_ang_vel=np.exp(-(ang[2] - cmd[2])**2 / (2 * r.tracking_ang_vel_sigma**2)),
@@ -224,6 +250,7 @@ def _numpy_terms(env, prev, cur, action):
       joint_vel_limits=np.sum(np.clip(np.abs(qd) - vlim, 0, None)),
       termination=float(float(d1.xpos[root][2]) < cfg.termination.min_base_height
                         or -rot[2, 2] > -np.cos(cfg.termination.max_tilt)),
+      feet_phase=feet_phase,
   )
 
 
@@ -249,6 +276,7 @@ def test_weights_applied_exactly_once(oli):
       total += got
     np.testing.assert_allclose(float(c.reward), total, rtol=1e-5, atol=1e-7)
     assert abs(float(c.metrics["reward/action_smoothness"])) > 0
+  assert np.any(np.asarray(cur.metrics["reward/feet_phase"]) > 0)
 
 
 # ------------------------------------------------------------------ observations
