@@ -186,7 +186,7 @@ case "${1:-levers}" in
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
     # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI at G1_CAPS (default
     # the peer's solver caps, 3 / 5 iterations; G1_POSTURE=1: the deviation penalty on
-    # POSTURE's joints only), then its policy, configs and metrics in
+    # POSTURE's joints only; G1_GAIT=1: the feet_phase reward at the peer's weight 1), then its policy, configs and metrics in
     # $OUT/g1_pvp/ (the checkpoints hold 8192 env states, too large to come back).
     # RESUME=1 continues the run of an earlier call on the same warm machine.
     run=/tmp/g1_pvp
@@ -194,7 +194,7 @@ case "${1:-levers}" in
       --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False --config.log.every=10 \
       --config.checkpoint.every=20 --config.checkpoint.keep=1 \
       $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} \
-      ${G1_POSTURE:+--config.$POSTURE}
+      ${G1_POSTURE:+--config.$POSTURE} ${G1_GAIT:+--config.env.overrides.reward.scales.feet_phase=1.0}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
