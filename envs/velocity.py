@@ -129,7 +129,12 @@ def oli_rough_config() -> ml_collections.ConfigDict:
 
 def g1_flat_config() -> ml_collections.ConfigDict:
   from robots.g1 import constants
-  return base_config("g1", 0.02, float(constants.STAND_BASE_HEIGHT), 0.0)
+  cfg = base_config("g1", 0.02, float(constants.STAND_BASE_HEIGHT), 0.0)
+  # A faster clock than Oli's (LimX's 0.8 Hz): at 0.8 + 0.15 |vx| Hz a G1 walking at
+  # 1 m/s would take 0.53 m steps. 1.25 + 0.25 |vx| spans MuJoCo Playground's G1 range
+  # (1.25-1.5 Hz): 0.33 m steps at 1 m/s.
+  cfg.gait.base_frequency, cfg.gait.frequency_per_vx = 1.25, 0.25
+  return cfg
 
 
 PHYSICS_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
