@@ -185,13 +185,16 @@ case "${1:-levers}" in
     ;;
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
     # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI at G1_CAPS (default
-    # the peer's solver caps, 3 / 5 iterations; G1_POSTURE=1: the deviation penalty on
-    # POSTURE's joints only; G1_GAIT=1: the feet_phase reward at the peer's weight 1), then its policy, configs and metrics in
-    # $OUT/g1_pvp/ (the checkpoints hold 8192 env states, too large to come back).
+    # the peer's solver caps, 3 / 5 iterations). G1_POSTURE=1: the deviation penalty on
+    # POSTURE's joints only; G1_GAIT=1: the feet_phase reward at the peer's weight 1;
+    # G1_SEEDS seeds vmapped, N_G1 envs each (the policy exported is seed 0's). Its
+    # policy, configs and metrics come back in $OUT/g1_pvp/ (the checkpoints hold 8192
+    # env states, too large to come back).
     # RESUME=1 continues the run of an earlier call on the same warm machine.
     run=/tmp/g1_pvp
     train_run $run ${TRAIN_S:-540} --config $G1 --config.srl.method=pvp \
-      --config.num_envs=${N_G1:-8192} --config.log.tensorboard=False --config.log.every=10 \
+      --config.num_envs=${N_G1:-8192} --config.num_seeds=${G1_SEEDS:-1} \
+      --config.log.tensorboard=False --config.log.every=10 \
       --config.checkpoint.every=20 --config.checkpoint.keep=1 \
       $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} \
       ${G1_POSTURE:+--config.$POSTURE} ${G1_GAIT:+--config.env.overrides.reward.scales.feet_phase=1.0}
