@@ -266,11 +266,8 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
       _check(w >= 0, f"reward.scales.{k}", w, ">= 0 (a tracking reward)")
     else:
       _check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
-  _check(r.tracking_lin_vel_sigma > 0, "reward.tracking_lin_vel_sigma",
-         r.tracking_lin_vel_sigma, "> 0")
-  _check(r.tracking_ang_vel_sigma > 0, "reward.tracking_ang_vel_sigma",
-         r.tracking_ang_vel_sigma, "> 0")
-  _check(r.feet_phase_sigma > 0, "reward.feet_phase_sigma", r.feet_phase_sigma, "> 0 m")
+  for k in ("tracking_lin_vel_sigma", "tracking_ang_vel_sigma", "feet_phase_sigma"):
+    _check(r[k] > 0, f"reward.{k}", r[k], "> 0")
   _check(r.base_height_target > 0, "reward.base_height_target", r.base_height_target, "> 0")
   for k in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor"):
     _check(0 < r[k] <= 1, f"reward.{k}", r[k], "(0, 1]")
