@@ -42,6 +42,10 @@ import mujoco
 import numpy as np
 from brax.envs import base as brax_base
 from mujoco import mjx
+try:
+  from mujoco.mjx import warp as mjx_warp
+except ImportError:  # MJX before 3.3.5 has no Warp backend
+  mjx_warp = None
 
 from envs import randomization, rewards, terrain
 from envs.layout import ObsLayout
@@ -85,7 +89,12 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float,
                    # matmul precision of the MJX step (a jax.default_matmul_precision
                    # value, e.g. "highest": full float32 instead of TF32 on NVIDIA GPUs);
                    # None keeps the process's JAX setting
-                   matmul_precision=ml_collections.config_dict.placeholder(str)),
+                   matmul_precision=ml_collections.config_dict.placeholder(str),
+                   # MuJoCo Warp (impl="warp") preallocates contacts (one pool shared
+                   # by the batch) and constraint rows per env; None: the bound the
+                   # model's collision pairs allow (warp_buffer_sizes)
+                   warp_contacts_per_env=ml_collections.config_dict.placeholder(int),
+                   warp_constraints_per_env=ml_collections.config_dict.placeholder(int)),
       action_clip=100.0,          # deploy clips actions and observations to +-100
       obs_clip=100.0,
       history_length=5,           # proprio frames, newest first
@@ -191,6 +200,46 @@ def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDi
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
 
 
+def warp_installed() -> bool:
+  """Whether physics.impl='warp' can run: MJX with its Warp backend and warp-lang."""
+  return mjx_warp is not None and bool(mjx_warp.WARP_INSTALLED)
+
+
+_G = mujoco.mjtGeom
+# The most contacts MuJoCo's collision function returns for a pair of these geom types;
+# any other pair (a heightfield, meshes) may return up to mjMAXCONPAIR.
+_PAIR_CONTACTS = {
+    frozenset({_G.mjGEOM_PLANE, _G.mjGEOM_SPHERE}): 1,
+    frozenset({_G.mjGEOM_PLANE, _G.mjGEOM_CAPSULE}): 2,
+    frozenset({_G.mjGEOM_PLANE, _G.mjGEOM_BOX}): 4,
+    frozenset({_G.mjGEOM_SPHERE}): 1,
+    frozenset({_G.mjGEOM_SPHERE, _G.mjGEOM_CAPSULE}): 1,
+    frozenset({_G.mjGEOM_CAPSULE}): 2,
+}
+
+
+def warp_buffer_sizes(m: mujoco.MjModel, cfg: ml_collections.ConfigDict) -> tuple[int, int]:
+  """(contacts, constraint rows) per env that MuJoCo Warp preallocates: the config's
+  values, else the bound of the model's explicit <pair>s (the robot files collide only
+  through them), limited joints, friction-loss DoFs and equalities. Overflowing either
+  drops physics silently, so the env reports `physics/buffer_overflow`."""
+  ph = cfg.physics
+  if any(m.geom_contype[g] or m.geom_conaffinity[g] for g in range(m.ngeom)) and (
+      ph.warp_contacts_per_env is None):
+    raise ValueError("physics.warp_contacts_per_env=None: the model also collides through "
+                     "contype/conaffinity, which has no bound here; set it explicitly")
+  # At least 2 per env: Brax's AutoResetWrapper leaves a leaf alone whose leading
+  # dimension differs from the batch's, which is what keeps the pool out of its resets.
+  contacts = ph.warp_contacts_per_env or max(2, sum(
+      _PAIR_CONTACTS.get(frozenset({m.geom_type[m.pair_geom1[p]], m.geom_type[m.pair_geom2[p]]}),
+                         mujoco.mjMAXCONPAIR) for p in range(m.npair)))
+  dims = [int(d) for d in m.pair_dim] or [3]
+  rows_per_contact = max(2 * (d - 1) if ph.cone == "pyramidal" and d > 1 else d for d in dims)
+  other_rows = int(m.jnt_limited.sum()) + int((m.dof_frictionloss > 0).sum()) + 6 * m.neq
+  rows = ph.warp_constraints_per_env or contacts * rows_per_contact + other_rows
+  return int(contacts), int(rows)
+
+
 # --------------------------------------------------------------------- validation
 
 def _fail(key: str, value: Any, allowed: str) -> None:
@@ -235,6 +284,12 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   _check(isinstance(ph.self_collisions, bool), "physics.self_collisions", ph.self_collisions,
          "True or False")
   _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
+  if ph.impl == "warp" and not warp_installed():
+    _fail("physics.impl", ph.impl, "'jax', or 'warp' once warp-lang is installed "
+          "(pip install -e '.[warp]')")
+  for k, low in (("warp_contacts_per_env", 2), ("warp_constraints_per_env", 1)):
+    _check(ph[k] is None or (isinstance(ph[k], int) and ph[k] >= low), f"physics.{k}",
+           ph[k], f"None (the model's bound) or an integer >= {low}")
   _check(ph.matmul_precision is None or ph.matmul_precision in PHYSICS_MATMUL_PRECISIONS,
          "physics.matmul_precision", ph.matmul_precision,
          f"None (JAX's setting) or one of {list(PHYSICS_MATMUL_PRECISIONS)}")
@@ -372,7 +427,7 @@ class VelocityEnv(brax_base.Env):
     self.sys = mjx.put_model(mj_model, impl=cfg.physics.impl)
     self._setup_indices(mj_model, spec, vel_limits)
     self._layouts = self._make_layouts()
-    self._template = self._make_template(mj_model)
+    self.size_for_batch(1)
 
   # -------------------------------------------------------------- construction
 
@@ -463,14 +518,27 @@ class VelocityEnv(brax_base.Env):
       qpos[2] += self._terrain.tile_center_heights[0, 0]
     return qpos
 
-  def _make_template(self, m: mujoco.MjModel) -> mjx.Data:
-    """Stand pose, forwarded by MuJoCo C: the structure every reset fills in, and the
-    state that replaces a non-finite one."""
+  def size_for_batch(self, num_envs: int) -> None:
+    """Builds the template state for a batch of `num_envs` envs; the batching wrapper
+    calls it before the first reset. MJX-JAX keeps everything per env, but MuJoCo Warp
+    keeps one contact pool for the whole batch, sized here."""
+    # The stand pose, forwarded by MuJoCo C: the structure every reset fills in, and the
+    # state that replaces a non-finite one.
+    m = self._mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = self._spawn_qpos_np()
     d.ctrl[:] = self._spec.default_joint_pos
     mujoco.mj_forward(m, d)
-    return mjx.put_data(m, d, impl="jax")
+    if self._cfg.physics.impl == "jax":
+      self._template = mjx.put_data(m, d, impl="jax")
+      return
+    contacts, rows = warp_buffer_sizes(m, self._cfg)
+    _check(contacts >= d.ncon, "physics.warp_contacts_per_env", contacts,
+           f">= {d.ncon} (the stand pose's contacts)")
+    _check(rows >= d.nefc, "physics.warp_constraints_per_env", rows,
+           f">= {d.nefc} (the stand pose's constraint rows)")
+    self._template = mjx.put_data(m, d, impl="warp", naconmax=contacts * num_envs,
+                                  njmax=rows)
 
   # -------------------------------------------------------------- Brax Env API
 
@@ -514,8 +582,9 @@ class VelocityEnv(brax_base.Env):
 
   @property
   def metric_names(self) -> tuple[str, ...]:
+    warp = ("physics/buffer_overflow",) if self._cfg.physics.impl == "warp" else ()
     return (tuple(f"reward/{t}" for t in rewards.REWARD_TERMS) + METRIC_KPIS
-            + METRIC_TERMINATIONS)
+            + METRIC_TERMINATIONS + warp)
 
   def reset(self, rng: jax.Array) -> brax_base.State:
     rng, k_cmd, k_yaw, k_q, k_tile, k_push, k_noise = jax.random.split(rng, 7)
@@ -568,6 +637,13 @@ class VelocityEnv(brax_base.Env):
     metrics["kpi/ang_vel_error"] = jp.abs(q["ang_vel"][2] - command[2])
     metrics["termination/fall"] = (fall & finite).astype(jp.float32)
     metrics["termination/nonfinite"] = (~finite).astype(jp.float32)
+    if self._cfg.physics.impl == "warp":
+      # MuJoCo Warp's overflow bits, set since the episode began; the solver's
+      # iteration caps are reached by design, and a bad qacc is a non-finite state
+      flags = mjx_warp.mjwp_types.OverflowType
+      buffers = flags.ALL & ~(flags.ITERATIONS | flags.LS_ITERATIONS | flags.BADQACC)
+      overflow = data._impl.overflow & int(buffers)  # noqa: SLF001
+      metrics["physics/buffer_overflow"] = jp.any(overflow != 0).astype(jp.float32)
 
     # A non-finite state is replaced by the stand pose and a fresh episode, so no NaN
     # ever leaves the env.
@@ -575,10 +651,11 @@ class VelocityEnv(brax_base.Env):
     fresh = self._episode_info(rng, fresh_cmd)
     fresh_obs = self._initial_obs(self._template, fresh_cmd, k_reset_noise)
     pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jp.where(finite, x, y), a, b)
-    data = pick(data, self._template)
+    data = data.where(~finite, self._template)  # MuJoCo Warp's contact pool stays as is
     obs = pick(obs, fresh_obs)
     info.update(pick({k: info[k] for k in fresh}, fresh))
-    metrics = {k: (v if k == "termination/nonfinite" else jp.where(finite, v, 0.0))
+    metrics = {k: (v if k in ("termination/nonfinite", "physics/buffer_overflow")
+                   else jp.where(finite, v, 0.0))
                for k, v in metrics.items()}
     reward = jp.where(finite, reward, 0.0)
     done = (fall | ~finite).astype(jp.float32)

@@ -94,6 +94,8 @@ def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
   """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
   With domain randomisation every one of the num_seeds * num_envs envs gets its own
   model (so seeds see different slices)."""
+  if hasattr(env, "size_for_batch"):
+    env.size_for_batch(num_envs_total)
   randomization_fn = getattr(env, "randomization_fn", None)
   if randomization_fn is None:
     wrapped = brax_training.VmapWrapper(env)
@@ -749,6 +751,11 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   if config.num_envs % num_devices:
     raise ValueError(f"config key 'num_envs' got {config.num_envs}; allowed: a multiple of "
                      f"the number of devices ({num_devices})")
+  physics = getattr(getattr(env, "config", None), "physics", None)
+  if num_devices > 1 and getattr(physics, "impl", "jax") == "warp":
+    raise ValueError(f"config key 'num_devices' got {num_devices}; allowed with the env's "
+                     "physics.impl='warp': 1 (MuJoCo Warp's contact pool is one array for "
+                     "the whole batch, which is not sharded)")
   mesh = Mesh(np.array(devices[:num_devices]), ("data",))
 
   method = (make_method(config.srl, int(config.network.matmul_align),

@@ -19,6 +19,8 @@
 #   OUT=results bash scripts/bench_gpu.sh align_ab  # Oli: learner with / without padded GEMMs
 #   OUT=results bash scripts/bench_gpu.sh g1_levers  # G1 8192 physics levers
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
+#   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .whl_lite, .warp_a
+#   OUT=results bash scripts/bench_gpu.sh warp  # next call, same machine: MuJoCo Warp rows; carry .warp_b
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Update-only and training rows are re-timed in turn ROUNDS (default 3) times after all
@@ -224,11 +226,29 @@ case "${1:-levers}" in
       mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
     done
     ;;
+  warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s):
+    # the MJX-JAX rows that `warp` compares with. warp-lang (79 MB packed) is over one
+    # call's carry, so its parts travel as .warp_a (this call, with .whl_lite) and .warp_b
+    # (the next call); .warp_a stays in the tree between the calls.
+    bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} --methods pvp \
+      --skip env,rollout,update --variant "jax"
+    ;;
+  warp)  # second call: unpack warp-lang into the site of the first, then the same rows with
+    # MuJoCo Warp (physics.impl=warp), then Oli physics-only with both backends
+    site=${SITE:-/tmp/site}
+    python3 -c "import warp" 2>/dev/null || cat .warp_a/part.* .warp_b/part.* | python3 -c \
+      "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall(sys.argv[1])" \
+      "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
+    bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} --methods pvp \
+      --skip env,rollout,update --variant "warp $P.impl=warp"
+    bench oli_physics_warp 150 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
+      --variant "jax" --variant "warp $P.impl=warp"
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning)"; exit 2 ;;
+       "precision_learning | warp_stage | warp)"; exit 2 ;;
 esac

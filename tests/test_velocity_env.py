@@ -74,6 +74,8 @@ def test_registry_has_the_three_tasks():
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
     (dict(physics=dict(iterations=0)), "physics.iterations"),
     (dict(physics=dict(matmul_precision="fp64")), "physics.matmul_precision"),
+    (dict(physics=dict(warp_contacts_per_env=1)), "physics.warp_contacts_per_env"),
+    (dict(physics=dict(warp_constraints_per_env=0)), "physics.warp_constraints_per_env"),
 ])
 def test_out_of_range_values_fail_naming_the_key(overrides, match):
   with pytest.raises(ValueError, match=match.replace(".", r"\.")):
@@ -630,3 +632,71 @@ def test_rough_scene_rejects_feet_mjx_cannot_collide_with_a_heightfield(tmp_path
   cfg.num_levels, cfg.types = 1, ("random_noise",)
   with pytest.raises(ValueError, match="foot"):
     terrain.rough_scene(xml, terrain.generate(cfg))
+
+
+# ------------------------------------------------------------------ MuJoCo Warp backend
+
+needs_warp = pytest.mark.skipif(not velocity.warp_installed(),
+                                reason="physics.impl='warp' needs warp-lang")
+
+
+def test_warp_buffers_bound_the_pairs_contacts():
+  # G1: 8 foot spheres on the plane (1 contact each) + 7 capsule self pairs (2 each);
+  # Oli: 2 foot boxes on the plane (4 each) + 5 capsule pairs; 4 rows per pyramidal contact
+  g1, oli = envs.make(G1), envs.make(OLI)
+  limited = lambda env: int(env.mj_model.jnt_limited.sum())  # noqa: E731
+  assert velocity.warp_buffer_sizes(g1.mj_model, g1.config) == (22, 88 + limited(g1))
+  assert velocity.warp_buffer_sizes(oli.mj_model, oli.config) == (18, 72 + limited(oli))
+  cfg = envs.default_config(OLI)
+  cfg.physics.update(warp_contacts_per_env=5, warp_constraints_per_env=7)
+  assert velocity.warp_buffer_sizes(oli.mj_model, cfg) == (5, 7)
+
+
+@pytest.mark.skipif(velocity.warp_installed(), reason="warp-lang is installed")
+def test_warp_impl_without_warp_lang_fails_naming_the_key():
+  with pytest.raises(ValueError, match=r"physics\.impl='warp'.*warp-lang"):
+    envs.make(OLI, physics=dict(impl="warp"))
+
+
+def _batched_rollout(env, steps, qvel_nan_at=None):
+  env.size_for_batch(NUM_ENVS)
+  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  s = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
+  a = jp.zeros((NUM_ENVS, env.action_size))
+  for i in range(steps):
+    if i == qvel_nan_at:
+      s = s.replace(pipeline_state=s.pipeline_state.replace(
+          qvel=s.pipeline_state.qvel.at[1].set(jp.nan)))
+    s = step(s, a)
+  return s, step
+
+
+@needs_warp
+@pytest.mark.parametrize("batched", [G1], indirect=True)
+def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
+  warp = envs.make(G1, physics=dict(impl="warp"))
+  last, step = _batched_rollout(warp, 10)
+  ref = batched.states[-1]
+  np.testing.assert_allclose(np.asarray(last.pipeline_state.qpos),
+                             np.asarray(ref.pipeline_state.qpos), atol=1e-3)
+  np.testing.assert_allclose(np.asarray(last.reward), np.asarray(ref.reward), atol=1e-4)
+  np.testing.assert_array_equal(np.asarray(last.metrics["physics/buffer_overflow"]), 0)
+  assert step._cache_size() == 1
+  nan, _ = _batched_rollout(warp, 2, qvel_nan_at=1)
+  np.testing.assert_array_equal(np.asarray(nan.metrics["termination/nonfinite"]), [0, 1, 0, 0])
+  for leaf in jax.tree_util.tree_leaves((nan.obs, nan.pipeline_state.qpos,
+                                         nan.pipeline_state.qvel)):
+    assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+@needs_warp
+def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow():
+  # a standing G1 touches the floor with 8 foot spheres
+  with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
+    envs.make(G1, physics=dict(impl="warp", warp_contacts_per_env=4))
+  # a batch of 4 envs on a contact pool sized for one (no size_for_batch): 22 < 4 * 8
+  env = envs.make(G1, physics=dict(impl="warp"))
+  step = jax.jit(jax.vmap(env.step))
+  s = step(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS)),
+           jp.zeros((NUM_ENVS, env.action_size)))
+  np.testing.assert_array_equal(np.asarray(s.metrics["physics/buffer_overflow"]), 1)
