@@ -6,6 +6,8 @@ The env is a Brax `Env` for ONE environment (unbatched). Brax's wrappers drive i
 VmapWrapper / DomainRandomizationVmapWrapper (swaps `self.sys`, the MJX model, so every
 physical parameter is read from `self.sys`), EpisodeWrapper (time-outs -> truncation),
 AutoResetWrapper. `done` of this env means termination only (fall, non-finite state).
+With `physics.impl='warp'` (MuJoCo Warp) the envs of a batch share one contact pool:
+call `size_for_batch(num_envs)` before vmapping (pvp_jax.training.wrap_env does).
 
 Conventions (documented decisions):
 - Rewards: each term's weighted contribution is weight * term * ctrl_dt when
