@@ -658,31 +658,24 @@ def test_warp_impl_without_warp_lang_fails_naming_the_key():
     envs.make(OLI, physics=dict(impl="warp"))
 
 
-def _batched_rollout(env, steps, qvel_nan_at=None):
-  env.size_for_batch(NUM_ENVS)
-  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
-  s = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
-  a = jp.zeros((NUM_ENVS, env.action_size))
-  for i in range(steps):
-    if i == qvel_nan_at:
-      s = s.replace(pipeline_state=s.pipeline_state.replace(
-          qvel=s.pipeline_state.qvel.at[1].set(jp.nan)))
-    s = step(s, a)
-  return s, step
-
-
 @needs_warp
 @pytest.mark.parametrize("batched", [G1], indirect=True)
 def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
   warp = envs.make(G1, physics=dict(impl="warp"))
-  last, step = _batched_rollout(warp, 10)
+  warp.size_for_batch(NUM_ENVS)
+  step = jax.jit(jax.vmap(warp.step))
+  last = jax.jit(jax.vmap(warp.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
+  zeros = jp.zeros((NUM_ENVS, warp.action_size))
+  for _ in range(10):   # as the `batched` fixture's MJX-JAX rollout
+    last = step(last, zeros)
   ref = batched.states[-1]
   np.testing.assert_allclose(np.asarray(last.pipeline_state.qpos),
                              np.asarray(ref.pipeline_state.qpos), atol=1e-3)
   np.testing.assert_allclose(np.asarray(last.reward), np.asarray(ref.reward), atol=1e-4)
   np.testing.assert_array_equal(np.asarray(last.metrics["physics/buffer_overflow"]), 0)
+  nan = step(last.replace(pipeline_state=last.pipeline_state.replace(
+      qvel=last.pipeline_state.qvel.at[1].set(jp.nan))), zeros)
   assert step._cache_size() == 1
-  nan, _ = _batched_rollout(warp, 2, qvel_nan_at=1)
   np.testing.assert_array_equal(np.asarray(nan.metrics["termination/nonfinite"]), [0, 1, 0, 0])
   for leaf in jax.tree_util.tree_leaves((nan.obs, nan.pipeline_state.qpos,
                                          nan.pipeline_state.qvel)):
