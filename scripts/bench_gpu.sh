@@ -47,6 +47,8 @@ PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
 # joints a gait needs are left free): g1_policy adds them with G1_POSTURE=1
 POSTURE="env.overrides.reward.joint_deviation_joints=('(left|right)_hip_(roll|yaw)_joint','waist_.+','(left|right)_(shoulder|elbow|wrist)_.+')"
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
+warp_rows="--methods pvp --skip env,rollout,update"  # the warp plans' G1 rows
+[ "${WARP_PHYSICS_ONLY:-0}" = 1 ] && warp_rows=$PHYSICS_ONLY
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   local name=$1 limit=$2 dest rounds="--rounds ${ROUNDS:-3}"; shift 2
   dest=$(realpath "$out")
@@ -230,8 +232,8 @@ case "${1:-levers}" in
     # the MJX-JAX rows that `warp` compares with. warp-lang (79 MB packed) is over one
     # call's carry, so its parts travel as .warp_a (this call, with .whl_lite) and .warp_b
     # (the next call); .warp_a stays in the tree between the calls.
-    bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} --methods pvp \
-      --skip env,rollout,update --variant "jax"
+    # WARP_PHYSICS_ONLY=1 (both calls) keeps only the physics-only rows.
+    bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax"
     ;;
   warp)  # second call: unpack warp-lang into the site of the first, then the same rows with
     # MuJoCo Warp (physics.impl=warp), then Oli physics-only with both backends
@@ -239,9 +241,9 @@ case "${1:-levers}" in
     python3 -c "import warp" 2>/dev/null || cat .warp_a/part.* .warp_b/part.* | python3 -c \
       "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall(sys.argv[1])" \
       "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
-    bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} --methods pvp \
-      --skip env,rollout,update --variant "warp $P.impl=warp"
-    bench oli_physics_warp 150 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
+    bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
+      --variant "warp $P.impl=warp"
+    [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
       --variant "jax" --variant "warp $P.impl=warp"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
