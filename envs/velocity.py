@@ -226,8 +226,7 @@ def warp_buffer_sizes(m: mujoco.MjModel, cfg: ml_collections.ConfigDict) -> tupl
   through them), limited joints, friction-loss DoFs and equalities. Overflowing either
   drops physics silently, so the env reports `physics/buffer_overflow`."""
   ph = cfg.physics
-  if any(m.geom_contype[g] or m.geom_conaffinity[g] for g in range(m.ngeom)) and (
-      ph.warp_contacts_per_env is None):
+  if np.any(m.geom_contype | m.geom_conaffinity) and ph.warp_contacts_per_env is None:
     raise ValueError("physics.warp_contacts_per_env=None: the model also collides through "
                      "contype/conaffinity, which has no bound here; set it explicitly")
   # At least 2 per env: Brax's AutoResetWrapper leaves a leaf alone whose leading

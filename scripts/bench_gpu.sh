@@ -243,8 +243,8 @@ case "${1:-levers}" in
       "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
     bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
       --variant "warp $P.impl=warp"
-    [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
-      --variant "jax" --variant "warp $P.impl=warp"
+    [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI \
+      --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "jax" --variant "warp $P.impl=warp"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
