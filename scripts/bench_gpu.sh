@@ -21,6 +21,8 @@
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
 #   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .whl_lite, .warp_a
 #   OUT=results bash scripts/bench_gpu.sh warp  # next call, same machine: MuJoCo Warp rows; carry .warp_b
+#   OUT=results bash scripts/bench_gpu.sh peer_warp  # third call: G1 Warp training, the peer on Warp;
+#     carry .whl_peer, .peer
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Update-only and training rows are re-timed in turn ROUNDS (default 3) times after all
@@ -58,12 +60,13 @@ bench() {  # name seconds args...; runs the tree $TREE (default: this one)
      --out "$dest/$name.json" "$@" 2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' \
      | tee -a "$dest/bench.log")
 }
-peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO. Brax's training/sps excludes its
+peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics backend,
+  # default jax; Playground's own default is warp). Brax's training/sps excludes its
   # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 5 epochs of
   # 1M steps: the first includes the training compile and the second was still slow on
   # 2026-12-16 (58k vs 98k), so the last three give the rate.
   echo "=== peer ($(date +%T))"
-  (cd "$out" && IMPL=jax STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
+  (cd "$out" && IMPL=${PEER_IMPL:-jax} STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
      | grep -v -i 'warp\|warnings.warn' | tee peer.log | tail -3)
 }
@@ -114,9 +117,11 @@ case "${1:-levers}" in
     ;;
   g1_vs_peer)  # the G1 target in one call: our training (PPO+PvP first), then the peer
     # with what is left of PLAN_S seconds (the device call's limit less the wheel install).
-    # G1_LEVER ('NAME KEY=VALUE ...') adds a second variant of ours after the default.
+    # G1_LEVER ('NAME KEY=VALUE ...') adds a second variant of ours after the default;
+    # G1_VARIANT ('NAME KEY=VALUE ...') replaces the default.
     bench g1_8192 ${G1_S:-250} --config $G1 --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
-      --skip env,rollout,physics,update ${G1_LEVER:+--variant default --variant "$G1_LEVER"}
+      --skip env,rollout,physics,update ${G1_LEVER:+--variant default --variant "$G1_LEVER"} \
+      ${G1_VARIANT:+--variant "$G1_VARIANT"}
     left=$(( ${PLAN_S:-570} - SECONDS ))
     if [ "$left" -gt 60 ]; then peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
     ;;
@@ -246,11 +251,17 @@ case "${1:-levers}" in
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI \
       --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "jax" --variant "warp $P.impl=warp"
     ;;
+  peer_warp)  # third call on the machine of `warp` (warp-lang in /tmp/site), with
+    # Playground's wheels (.whl_peer) installed there: the G1 target with both pipelines
+    # on MuJoCo Warp, our PPO+PvP row first (its compile cached by `warp`), then the peer
+    python3 -c "import warp" 2>/dev/null || { echo "warp-lang missing: run warp first"; exit 3; }
+    PEER_IMPL=warp G1_METHODS=pvp G1_VARIANT="warp $P.impl=warp" bash "$0" g1_vs_peer
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | warp_stage | warp)"; exit 2 ;;
+       "precision_learning | warp_stage | warp | peer_warp)"; exit 2 ;;
 esac
