@@ -426,6 +426,11 @@ class VelocityEnv(brax_base.Env):
     apply_physics_options(mj_model, cfg)
     self._mj_model = mj_model
     self.sys = mjx.put_model(mj_model, impl=cfg.physics.impl)
+    if cfg.physics.impl == "warp":
+      # MuJoCo Warp printf's from the GPU, per env and substep, whenever a solver cap
+      # or a buffer is hit; the fast physics hits its caps by design, and buffer
+      # overflows are reported as physics/buffer_overflow instead
+      self.sys = self.sys.tree_replace({"opt._impl.warn_overflow": 0})
     self._setup_indices(mj_model, spec, vel_limits)
     self._layouts = self._make_layouts()
     self.size_for_batch(1)

@@ -61,14 +61,15 @@ bench() {  # name seconds args...; runs the tree $TREE (default: this one)
      | tee -a "$dest/bench.log")
 }
 peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics backend,
-  # default jax; Playground's own default is warp). Brax's training/sps excludes its
+  # default jax; Playground's own default is warp, whose kernels then printf at every solver
+  # cap: filtered from the log). Brax's training/sps excludes its
   # evaluations, so they are skipped (RUN_EVALS=0: their compile took minutes); 5 epochs of
   # 1M steps: the first includes the training compile and the second was still slow on
   # 2026-12-16 (58k vs 98k), so the last three give the rate.
   echo "=== peer ($(date +%T))"
   (cd "$out" && IMPL=${PEER_IMPL:-jax} STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
-     | grep -v -i 'warp\|warnings.warn' | tee peer.log | tail -3)
+     | grep -v -i 'warp\|warnings.warn\|please increase\|print warning' | tee peer.log | tail -3)
 }
 train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
   # RESUME=1 and an earlier run there (same warm machine) it continues that run instead

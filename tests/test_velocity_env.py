@@ -6,6 +6,7 @@ rough and G1 tasks each compile one jit(vmap(step))."""
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 import re
@@ -683,13 +684,17 @@ def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
 
 
 @needs_warp
-def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow():
+def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow(capfd):
   # a standing G1 touches the floor with 8 foot spheres
   with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
     envs.make(G1, physics=dict(impl="warp", warp_contacts_per_env=4))
   # a batch of 4 envs on a contact pool sized for one (no size_for_batch): 22 < 4 * 8
-  env = envs.make(G1, physics=dict(impl="warp"))
+  env = envs.make(G1, physics=dict(impl="warp", iterations=1))
   step = jax.jit(jax.vmap(env.step))
   s = step(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS)),
            jp.zeros((NUM_ENVS, env.action_size)))
   np.testing.assert_array_equal(np.asarray(s.metrics["physics/buffer_overflow"]), 1)
+  # the metric is the report: MuJoCo Warp's kernels print nothing, neither for the
+  # overflow nor for the solver cap of 1 iteration (a printf per env and substep)
+  ctypes.CDLL(None).fflush(None)
+  assert "please increase" not in capfd.readouterr().out
