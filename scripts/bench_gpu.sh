@@ -235,20 +235,22 @@ case "${1:-levers}" in
     done
     ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s):
-    # the MJX-JAX rows that `warp` compares with. warp-lang (79 MB packed) is over one
-    # call's carry, so its parts travel as .warp_a (this call, with .whl_lite) and .warp_b
-    # (the next call); .warp_a stays in the tree between the calls.
-    # WARP_PHYSICS_ONLY=1 (both calls) keeps only the physics-only rows.
+    # the G1 MJX-JAX rows, which also fill the compilation cache for the baseline rows of
+    # `warp`. warp-lang (79 MB packed) is over one call's carry, so its parts travel as
+    # .warp_a (this call, with .whl_lite) and .warp_b (the next call); .warp_a stays in
+    # the tree between the calls. WARP_PHYSICS_ONLY=1 (both calls) keeps only the
+    # physics-only rows.
     bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax"
     ;;
-  warp)  # second call: unpack warp-lang into the site of the first, then the same rows with
+  warp)  # second call: unpack warp-lang into the site of the first, then in one process the
+    # G1 rows with MJX-JAX (the baseline, compiled from the cache of `warp_stage`) and with
     # MuJoCo Warp (physics.impl=warp), then Oli physics-only with both backends
     site=${SITE:-/tmp/site}
     python3 -c "import warp" 2>/dev/null || cat .warp_a/part.* .warp_b/part.* | python3 -c \
       "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall(sys.argv[1])" \
       "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
     bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "warp $P.impl=warp"
+      --variant "jax" --variant "warp $P.impl=warp"
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI \
       --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "jax" --variant "warp $P.impl=warp"
     ;;
