@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Packs what the `warp_stage` and `warp` plans of bench_gpu.sh carry to the device (64 MiB
 # a call at most): .whl_lite (the wheels of .whl without the peer's) with .warp_a, then
-# .warp_b, and .whl_peer (Playground's wheels, for `peer_warp`). warp-lang is packed as an xz tarball of the package without its CPU kernel
-# compiler (warp-clang.so; the GPU compiles kernels with NVRTC), tests and examples: 79 MB
-# instead of the 149 MB wheel, split so that both calls fit. Run from the repository root
+# .warp_b, and .whl_peer (Playground's wheels, for `peer_warp`). warp-lang is packed as an
+# xz tarball of the package without its CPU kernel compiler (warp-clang.so; the GPU
+# compiles kernels with NVRTC), tests and examples: 79 MB instead of the 149 MB wheel,
+# split so that both calls fit. Run from the repository root
 # after ../shared/device/make_wheels.sh; xz -9 takes about 5 minutes on 2 cores.
 set -euo pipefail
 version=${WARP_VERSION:-1.19.0}   # the one mujoco-mjx 4.1.0 pins
