@@ -7,7 +7,7 @@ VmapWrapper / DomainRandomizationVmapWrapper (swaps `self.sys`, the MJX model, s
 physical parameter is read from `self.sys`), EpisodeWrapper (time-outs -> truncation),
 AutoResetWrapper. `done` of this env means termination only (fall, non-finite state).
 With `physics.impl='warp'` (MuJoCo Warp) the envs of a batch share one contact pool:
-call `size_for_batch(num_envs)` before vmapping (pvp_jax.training.wrap_env does).
+vmap the env that `for_batch(num_envs)` returns (pvp_jax.training.wrap_env does).
 
 Conventions (documented decisions):
 - Rewards: each term's weighted contribution is weight * term * ctrl_dt when
@@ -31,6 +31,7 @@ Conventions (documented decisions):
 from __future__ import annotations
 
 import contextlib
+import copy
 import importlib
 import math
 import re
@@ -433,7 +434,7 @@ class VelocityEnv(brax_base.Env):
       self.sys = self.sys.tree_replace({"opt._impl.warn_overflow": 0})
     self._setup_indices(mj_model, spec, vel_limits)
     self._layouts = self._make_layouts()
-    self.size_for_batch(1)
+    self._template = self._template_state(1)
 
   # -------------------------------------------------------------- construction
 
@@ -524,27 +525,30 @@ class VelocityEnv(brax_base.Env):
       qpos[2] += self._terrain.tile_center_heights[0, 0]
     return qpos
 
-  def size_for_batch(self, num_envs: int) -> None:
-    """Builds the template state for a batch of `num_envs` envs; the batching wrapper
-    calls it before the first reset. MJX-JAX keeps everything per env, but MuJoCo Warp
-    keeps one contact pool for the whole batch, sized here."""
-    # The stand pose, forwarded by MuJoCo C: the structure every reset fills in, and the
-    # state that replaces a non-finite one.
+  def for_batch(self, num_envs: int) -> "VelocityEnv":
+    """This env for a batch of `num_envs` envs: a copy with its own template state, so
+    the env it was made from keeps its batch size. MJX-JAX keeps everything per env, but
+    MuJoCo Warp keeps one contact pool for the whole batch."""
+    env = copy.copy(self)
+    env._template = self._template_state(num_envs)
+    return env
+
+  def _template_state(self, num_envs: int) -> mjx.Data:
+    """The stand pose, forwarded by MuJoCo C: the structure every reset fills in, and the
+    state that replaces a non-finite one."""
     m = self._mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = self._spawn_qpos_np()
     d.ctrl[:] = self._spec.default_joint_pos
     mujoco.mj_forward(m, d)
     if self._cfg.physics.impl == "jax":
-      self._template = mjx.put_data(m, d, impl="jax")
-      return
+      return mjx.put_data(m, d, impl="jax")
     contacts, rows = warp_buffer_sizes(m, self._cfg)
     _check(contacts >= d.ncon, "physics.warp_contacts_per_env", contacts,
            f">= {d.ncon} (the stand pose's contacts)")
     _check(rows >= d.nefc, "physics.warp_constraints_per_env", rows,
            f">= {d.nefc} (the stand pose's constraint rows)")
-    self._template = mjx.put_data(m, d, impl="warp", naconmax=contacts * num_envs,
-                                  njmax=rows)
+    return mjx.put_data(m, d, impl="warp", naconmax=contacts * num_envs, njmax=rows)
 
   # -------------------------------------------------------------- Brax Env API
 

@@ -156,8 +156,8 @@ def physics_only(env, num_envs: int, repeats: int, action_std: float | None,
   without MJX."""
   if not all(hasattr(env, a) for a in ("simulate", "ctrl_from_action")):
     return None
-  if hasattr(env, "size_for_batch"):
-    env.size_for_batch(num_envs)
+  if hasattr(env, "for_batch"):
+    env = env.for_batch(num_envs)
   reset_state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
   simulate = jax.vmap(env.simulate)
 

@@ -94,8 +94,8 @@ def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
   """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
   With domain randomisation every one of the num_seeds * num_envs envs gets its own
   model (so seeds see different slices)."""
-  if hasattr(env, "size_for_batch"):
-    env.size_for_batch(num_envs_total)
+  if hasattr(env, "for_batch"):
+    env = env.for_batch(num_envs_total)
   randomization_fn = getattr(env, "randomization_fn", None)
   if randomization_fn is None:
     wrapped = brax_training.VmapWrapper(env)

@@ -662,8 +662,7 @@ def test_warp_impl_without_warp_lang_fails_naming_the_key():
 @needs_warp
 @pytest.mark.parametrize("batched", [G1], indirect=True)
 def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
-  warp = envs.make(G1, physics=dict(impl="warp"))
-  warp.size_for_batch(NUM_ENVS)
+  warp = envs.make(G1, physics=dict(impl="warp")).for_batch(NUM_ENVS)
   step = jax.jit(jax.vmap(warp.step))
   last = jax.jit(jax.vmap(warp.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
   zeros = jp.zeros((NUM_ENVS, warp.action_size))
@@ -688,7 +687,7 @@ def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow(capfd):
   # a standing G1 touches the floor with 8 foot spheres
   with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
     envs.make(G1, physics=dict(impl="warp", warp_contacts_per_env=4))
-  # a batch of 4 envs on a contact pool sized for one (no size_for_batch): 22 < 4 * 8
+  # a batch of 4 envs on a contact pool sized for one (no for_batch): 22 < 4 * 8
   env = envs.make(G1, physics=dict(impl="warp", iterations=1))
   step = jax.jit(jax.vmap(env.step))
   s = step(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS)),
