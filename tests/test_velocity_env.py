@@ -687,8 +687,10 @@ def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow(capfd):
   # a standing G1 touches the floor with 8 foot spheres
   with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
     envs.make(G1, physics=dict(impl="warp", warp_contacts_per_env=4))
-  # a batch of 4 envs on a contact pool sized for one (no for_batch): 22 < 4 * 8
+  # a batch of 4 envs on a contact pool sized for one: 22 < 4 * 8 (for_batch sizes a copy;
+  # the env it was called on stays sized for one)
   env = envs.make(G1, physics=dict(impl="warp", iterations=1))
+  env.for_batch(NUM_ENVS)
   step = jax.jit(jax.vmap(env.step))
   s = step(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS)),
            jp.zeros((NUM_ENVS, env.action_size)))
