@@ -49,17 +49,26 @@ def load_config_file(path: str | pathlib.Path) -> ml_collections.ConfigDict:
   return module.get_config()
 
 
-def set_dotted(config: ml_collections.ConfigDict, key: str, value: Any) -> None:
-  """config['a.b.c'] = value with the same unknown-key and type checks as the CLI."""
+def _parent_and_leaf(config: ml_collections.ConfigDict,
+                     key: str) -> tuple[ml_collections.ConfigDict, str]:
+  """The ConfigDict holding dotted `key`, and its last part; an unknown key fails with
+  the keys allowed where it stops."""
   node = config
   parts = key.split(".")
   for i, part in enumerate(parts[:-1]):
     if part not in node or not isinstance(node[part], ml_collections.ConfigDict):
-      raise KeyError(f"unknown config key {'.'.join(parts[:i + 1])!r} (in {key!r})")
+      raise KeyError(f"unknown config key {'.'.join(parts[:i + 1])!r} (in {key!r}); "
+                     f"allowed here: {sorted(node.keys())}")
     node = node[part]
   leaf = parts[-1]
   if leaf not in node:
     raise KeyError(f"unknown config key {key!r}; allowed here: {sorted(node.keys())}")
+  return node, leaf
+
+
+def set_dotted(config: ml_collections.ConfigDict, key: str, value: Any) -> None:
+  """config['a.b.c'] = value with the same unknown-key and type checks as the CLI."""
+  node, leaf = _parent_and_leaf(config, key)
   if isinstance(node.get(leaf), tuple) and isinstance(value, list):
     value = tuple(value)
   try:
@@ -193,7 +202,41 @@ def _define_flags():
   flags.DEFINE_bool("no_progress", False, "no progress bar")
 
 
+def _config_arguments(argv: Sequence[str]) -> tuple[str | None, list[str]]:
+  """The experiment file and the override keys as written in `argv`."""
+  path, keys = None, []
+  for i, arg in enumerate(argv):
+    if not arg.startswith("-"):
+      continue
+    name, has_value, value = arg.lstrip("-").partition("=")
+    if name == "config":
+      path = value if has_value else (argv[i + 1] if i + 1 < len(argv) else None)
+    elif name.startswith("config."):
+      keys.append(name[len("config."):])
+  return path, keys
+
+
+def _parse_flags(argv: list[str]) -> list[str]:
+  """absl's flag parsing, except that an override of a key the config lacks fails with a
+  one-line message naming the key (ml_collections raises a bare AttributeError or
+  KeyError with a traceback)."""
+  from absl import app  # noqa: PLC0415
+  try:
+    return app.parse_flags_with_usage(argv)
+  except (AttributeError, KeyError):
+    path, keys = _config_arguments(argv)
+    if path is None or not pathlib.Path(path).is_file():
+      raise
+    config = load_config_file(path)
+    for key in keys:
+      try:
+        _parent_and_leaf(config, key)
+      except KeyError as error:
+        sys.exit(f"FATAL Flags parsing error: --config.{key}: {error.args[0]}")
+    raise
+
+
 if __name__ == "__main__":
   from absl import app  # noqa: PLC0415
   _define_flags()
-  app.run(main)
+  app.run(main, flags_parser=_parse_flags)

@@ -106,6 +106,11 @@ def test_cli_overrides_and_errors(tmp_path):
   bad = subprocess.run(cmd[:-1] + ["--config.srl.interval=0"], capture_output=True,
                        text=True, timeout=600)
   assert bad.returncode != 0 and "'srl.interval' got 0" in bad.stderr
+  typo = subprocess.run(cmd[:-1] + ["--config.srl.intervall=2"], capture_output=True,
+                        text=True, timeout=600)
+  assert typo.returncode == 1 and "Traceback" not in typo.stderr, typo.stderr[-3000:]
+  assert "unknown config key 'srl.intervall'; allowed here: [" in typo.stderr
+  assert "'interval'" in typo.stderr
 
 
 def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
