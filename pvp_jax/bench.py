@@ -44,6 +44,8 @@ import jax.numpy as jnp
 
 from pvp_jax import sweep, train
 
+STAGES = ("physics", "env", "rollout", "update", "train")  # the row kinds --skip names
+
 
 def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
   """(compile seconds: the first call's time minus the median; median seconds of
@@ -279,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                            "row in turn, rounds - 1 more times; a row's number is the median "
                            "of its rounds (rows compare under the same conditions)")
   parser.add_argument("--skip", default="",
-                      help="comma list of physics,env,rollout,update,train to skip")
+                      help=f"comma list of {','.join(STAGES)} to skip")
   parser.add_argument("--actions", default="random", choices=("random", "zero"),
                       help="physics-only and env-only actions: N(0, network.init_std^2) or 0")
   parser.add_argument("--out", default=None, help="JSON output path")
@@ -287,13 +289,28 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="trace one more update-only and training call per row into DIR; "
                            "the rows get the traces' summaries (update_profile, train_profile)")
   args = parser.parse_args(argv)
-  if args.rounds < 1:
-    raise ValueError(f"--rounds got {args.rounds}; allowed: an integer >= 1")
-  overrides = _assignments(args.set, "--set")
-  variants = [_variant(v) for v in args.variant] or [("base", {})]
-  env_counts = [int(n) for n in args.num_envs.split(",")]
   methods = [m for m in args.methods.split(",") if m]
   skip = set(filter(None, args.skip.split(",")))
+  try:
+    if not skip <= set(STAGES):
+      raise ValueError(f"--skip {args.skip!r}: allowed: a comma list of {', '.join(STAGES)}")
+    if args.rounds < 1:
+      raise ValueError(f"--rounds got {args.rounds}; allowed: an integer >= 1")
+    overrides = _assignments(args.set, "--set")
+    variants = [_variant(v) for v in args.variant] or [("base", {})]
+    env_counts = _env_counts(args.num_envs)
+    # Every row's config is checked before the first compile, so a typo in the last
+    # variant does not cost the device time of the rows before it.
+    for (name, extra), num_envs, method in itertools.product(variants, env_counts,
+                                                             methods or ["none"]):
+      try:
+        train.load_config(args.config, {**overrides, **extra, "num_envs": num_envs,
+                                        "num_seeds": 1, "srl.method": method,
+                                        "cpu_fallback": False})
+      except (KeyError, TypeError, ValueError) as e:
+        raise type(e)(f"variant {name}, method {method!r}: {sweep.error_text(e)}") from e
+  except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
+    parser.error(sweep.error_text(e))
   from pvp_jax.training import make_trainer  # noqa: PLC0415
 
   rows, retimers = [], []  # retimers: (row, key, re-timer) for the rounds
@@ -378,6 +395,17 @@ def _write(result: dict, out: str | None) -> None:
 
 def _assignments(items: Sequence[str], flag: str) -> dict[str, Any]:
   return {k: sweep.parse_value(v) for k, v in (sweep.parse_assignment(s, flag) for s in items)}
+
+
+def _env_counts(text: str) -> list[int]:
+  try:
+    counts = [int(n) for n in text.split(",")]
+  except ValueError:
+    counts = []
+  if not counts or min(counts) < 1:
+    raise ValueError(f"--num-envs {text!r}: allowed: a comma list of integers >= 1, "
+                     "e.g. 1024,4096")
+  return counts
 
 
 def _variant(text: str) -> tuple[str, dict[str, Any]]:

@@ -658,7 +658,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
   from pvp_jax.policy import PolicyError  # noqa: PLC0415
-  from pvp_jax.sweep import parse_assignment, parse_value  # noqa: PLC0415
+  from pvp_jax.sweep import error_text, parse_assignment, parse_value  # noqa: PLC0415
 
   parser = build_parser()
   args = parser.parse_args(argv)
@@ -681,7 +681,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       args.keep_randomization, args.keep_noise, args.seed, tolerances,
                       record_trajectories=args.trajectories is not None)
   except (ValueError, KeyError, TypeError, FileNotFoundError, PolicyError) as e:
-    parser.error(e.args[0] if e.args and isinstance(e.args[0], str) else str(e))
+    parser.error(error_text(e))
   trajectories = result.pop("trajectories", None)
   out = args.out or args.policy.parent / DEFAULT_OUT
   out.parent.mkdir(parents=True, exist_ok=True)

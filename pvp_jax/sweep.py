@@ -39,6 +39,11 @@ def parse_assignment(text: str, flag: str) -> tuple[str, str]:
   return key.strip(), values
 
 
+def error_text(error: Exception) -> str:
+  """The message of a config error without KeyError's repr quotes, for parser.error."""
+  return error.args[0] if error.args and isinstance(error.args[0], str) else str(error)
+
+
 def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
   """Cartesian product of `KEY=V1,V2,...` entries, in the order given."""
   axes = []
@@ -87,7 +92,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   # Validate every point before anything runs, so a typo fails in seconds.
   for point in points:
-    train.load_config(args.config, {**common, **point})
+    try:
+      train.load_config(args.config, {**common, **point})
+    except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
+      parser.error(f"point {point_name(point)}: {error_text(e)}" if point else error_text(e))
 
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []

@@ -27,11 +27,25 @@ def test_variants_are_measured_in_one_process_and_written(tmp_path):
     assert "env_sps" not in row              # skipped
 
 
-def test_bad_variant_and_override_fail_before_compiling():
-  with pytest.raises(ValueError, match="starts with a name"):
-    bench.main(BASE + ["--variant", "rollout_unroll=2"])
-  with pytest.raises(Exception, match="rollout_unroll"):
-    bench.main(BASE + ["--variant", "bad rollout_unroll=0"])
+@pytest.mark.parametrize("flags, message", [
+    (["--variant", "rollout_unroll=2"], "starts with a name"),
+    (["--variant", "bad rollout_unroll=0"], "variant bad, method 'none': config key 'rollout_unroll' got 0"),
+    # the second variant's typo stops the run before the first variant's row runs
+    (["--variant", "good", "--variant", "typo ppo.learnig_rate=1e-3"],
+     "variant typo, method 'none': unknown config key 'ppo.learnig_rate'; allowed here: ["),
+    (["--methods", "none,pvpp"], "variant base, method 'pvpp': config key 'srl.method' got 'pvpp'"),
+    (["--num-envs", "8,x"], "--num-envs '8,x': allowed: a comma list of integers >= 1"),
+    (["--skip", "physic"], "--skip 'physic': allowed: a comma list of physics, env,"),
+    (["--rounds", "0"], "--rounds got 0; allowed: an integer >= 1"),
+])
+def test_bad_flags_fail_before_compiling(flags, message, tmp_path, capsys):
+  out = tmp_path / "bench.json"
+  with pytest.raises(SystemExit) as exit_info:
+    bench.main(BASE + ["--methods", "none"] + flags + ["--out", str(out)])
+  assert exit_info.value.code == 2
+  captured = capsys.readouterr()
+  assert message in captured.err and "Traceback" not in captured.err
+  assert captured.out == "" and not out.exists()   # no row ran
 
 
 def test_update_only_runs_the_srl_update_on_a_synthetic_rollout(tmp_path):
@@ -53,8 +67,6 @@ def test_rounds_retime_every_row_in_turn(tmp_path):
       rounds = row[key + "_rounds"]
       assert len(rounds) == 3 and all(v > 0 for v in rounds)
       assert row[key] == sorted(rounds)[1]   # the median of the rounds
-  with pytest.raises(ValueError, match="--rounds got 0; allowed: an integer >= 1"):
-    bench.main(BASE + ["--rounds", "0"])
 
 
 def test_trace_summary_counts_busy_time_once_per_line(tmp_path):

@@ -131,6 +131,18 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert "srl.coef=0.1" in summary and "srl.coef=0.5" in summary
 
 
+def test_sweep_bad_point_fails_before_any_run(tmp_path, capsys):
+  args = ["--config", POINTMASS, "--workdir", str(tmp_path / "sweep"),
+          "--grid", "srl.coef=0.1,0.5", "--grid", "ppo.learnig_rate=1e-3"]
+  with pytest.raises(SystemExit) as exit_info:
+    sweep.main(args)
+  assert exit_info.value.code == 2
+  err = capsys.readouterr().err
+  assert ("point srl.coef=0.1__ppo.learnig_rate=0.001: unknown config key "
+          "'ppo.learnig_rate'; allowed here: [") in err and "'learning_rate'" in err
+  assert not (tmp_path / "sweep").exists()
+
+
 def test_smoke_run_on_oli_velocity(tmp_path):
   config = train.load_config(str(ROOT / "experiments" / "velocity.py"),
                              {"smoke": True, "srl.method": "pvp"})
