@@ -308,7 +308,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                         "num_seeds": 1, "srl.method": method,
                                         "cpu_fallback": False})
       except (KeyError, TypeError, ValueError) as e:
-        raise type(e)(f"variant {name}, method {method!r}: {sweep.error_text(e)}") from e
+        raise type(e)(f"variant {name}, {num_envs} envs, method {method!r}: "
+                      f"{sweep.error_text(e)}") from e
   except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
     parser.error(sweep.error_text(e))
   from pvp_jax.training import make_trainer  # noqa: PLC0415

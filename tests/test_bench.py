@@ -29,11 +29,13 @@ def test_variants_are_measured_in_one_process_and_written(tmp_path):
 
 @pytest.mark.parametrize("flags, message", [
     (["--variant", "rollout_unroll=2"], "starts with a name"),
-    (["--variant", "bad rollout_unroll=0"], "variant bad, method 'none': config key 'rollout_unroll' got 0"),
+    (["--variant", "bad rollout_unroll=0"],
+     "variant bad, 8 envs, method 'none': config key 'rollout_unroll' got 0"),
     # the second variant's typo stops the run before the first variant's row runs
     (["--variant", "good", "--variant", "typo ppo.learnig_rate=1e-3"],
-     "variant typo, method 'none': unknown config key 'ppo.learnig_rate'; allowed here: ["),
-    (["--methods", "none,pvpp"], "variant base, method 'pvpp': config key 'srl.method' got 'pvpp'"),
+     "variant typo, 8 envs, method 'none': unknown config key 'ppo.learnig_rate'; allowed here: ["),
+    (["--methods", "none,pvpp"],
+     "variant base, 8 envs, method 'pvpp': config key 'srl.method' got 'pvpp'"),
     (["--num-envs", "8,x"], "--num-envs '8,x': allowed: a comma list of integers >= 1"),
     (["--skip", "physic"], "--skip 'physic': allowed: a comma list of physics, env,"),
     (["--rounds", "0"], "--rounds got 0; allowed: an integer >= 1"),
