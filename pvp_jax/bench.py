@@ -299,14 +299,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     overrides = _assignments(args.set, "--set")
     variants = [_variant(v) for v in args.variant] or [("base", {})]
     env_counts = _env_counts(args.num_envs)
-    # Every row's config is checked before the first compile, so a typo in the last
+    # Every row's config is loaded before the first compile, so a typo in the last
     # variant does not cost the device time of the rows before it.
+    configs = {}
     for (name, extra), num_envs, method in itertools.product(variants, env_counts,
                                                              methods or ["none"]):
       try:
-        train.load_config(args.config, {**overrides, **extra, "num_envs": num_envs,
-                                        "num_seeds": 1, "srl.method": method,
-                                        "cpu_fallback": False})
+        configs[name, num_envs, method] = train.load_config(
+            args.config, {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1,
+                          "srl.method": method})
       except (KeyError, TypeError, ValueError) as e:
         raise type(e)(f"variant {name}, {num_envs} envs, method {method!r}: "
                       f"{sweep.error_text(e)}") from e
@@ -320,10 +321,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             "config": args.config, "overrides": overrides,
             "actions": args.actions, "variants": dict(variants),
             "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
-  for (name, extra), num_envs in itertools.product(variants, env_counts):
-    base = {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1}
+  for (name, _), num_envs in itertools.product(variants, env_counts):
     for i, method in enumerate(methods or ["none"]):
-      config = train.load_config(args.config, {**base, "srl.method": method})
+      config = configs[name, num_envs, method]
       trainer = make_trainer(config)
       std = float(config.network.init_std) if args.actions == "random" else None
       row = {"variant": name, "num_envs": num_envs, "method": method,

@@ -90,27 +90,27 @@ def main(argv: Sequence[str] | None = None) -> int:
   common = {k: parse_value(v) for k, v in common.items()}
   common["num_seeds"] = args.seeds
 
-  # Validate every point before anything runs, so a typo fails in seconds.
+  # Load every point's config before anything runs, so a typo fails in seconds.
+  configs = []
   for point in points:
     try:
-      train.load_config(args.config, {**common, **point})
+      configs.append(train.load_config(args.config, {**common, **point}))
     except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
       parser.error(f"point {point_name(point)}: {error_text(e)}" if point else error_text(e))
 
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []
-  for point in points:
+  for point, config in zip(points, configs):
     workdir = args.workdir / point_name(point)
     if train.is_finished(workdir):
       print(f"[sweep] {workdir.name}: finished, skipped")
       continue
-    todo.append((point, workdir))
+    todo.append((point, config, workdir))
   print(f"[sweep] {len(points)} points x {args.seeds} seeds; {len(todo)} to run")
 
   if args.jobs == 1:
-    for point, workdir in todo:
+    for _, config, workdir in todo:
       print(f"[sweep] {workdir.name}")
-      config = train.load_config(args.config, {**common, **point})
       train.run(config, workdir, resume=train.has_checkpoint(workdir))
     return 0
 
@@ -120,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   free_gpus = list(range(args.jobs))
   while queue or running:
     while queue and free_gpus:
-      point, workdir = queue.pop(0)
+      point, _, workdir = queue.pop(0)
       gpu = free_gpus.pop(0)
       cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress"]
       if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
