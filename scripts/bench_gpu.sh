@@ -51,13 +51,16 @@ POSTURE="env.overrides.reward.joint_deviation_joints=('(left|right)_hip_(roll|ya
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 warp_rows="--methods pvp --skip env,rollout,update"  # the warp plans' G1 rows
 [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] && warp_rows=$PHYSICS_ONLY
+# Log noise dropped from the steps' output: Warp's banner and per-kernel load lines,
+# deprecation warnings. (Not every line naming Warp: that dropped the rows of Warp variants.)
+NOISE='^Module .* load on device|^Warp [0-9]|^ +(CUDA Toolkit|Devices:|"cpu"|"cuda:|Kernel cache)|jaxopt|warnings.warn'
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   local name=$1 limit=$2 dest rounds="--rounds ${ROUNDS:-3}"; shift 2
   dest=$(realpath "$out")
   [ -n "${TREE:-}" ] && rounds=""  # an earlier tree's bench may not have --rounds
   echo "=== $name ($(date +%T))"
   (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 $rounds \
-     --out "$dest/$name.json" "$@" 2>&1 | grep -v -i 'warp\|jaxopt\|warnings.warn' \
+     --out "$dest/$name.json" "$@" 2>&1 | grep -v -E "$NOISE" \
      | tee -a "$dest/bench.log")
 }
 peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics backend,
@@ -69,7 +72,7 @@ peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics b
   echo "=== peer ($(date +%T))"
   (cd "$out" && IMPL=${PEER_IMPL:-jax} STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
-     | grep -v -i 'warp\|warnings.warn\|please increase\|print warning' | tee peer.log | tail -3)
+     | grep -v -i -E "$NOISE|please increase|print warning" | tee peer.log | tail -3)
 }
 train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
   # RESUME=1 and an earlier run there (same warm machine) it continues that run instead
@@ -78,7 +81,7 @@ train_run() {  # run_dir seconds args...: the training CLI with args into run_di
   if [ "${RESUME:-0}" = 1 ] && [ -e "$run/config.json" ]; then set -- --resume "$run"
   else set -- --workdir "$run" "$@"; fi
   timeout "$limit" python3 -m pvp_jax.train --no_progress "$@" 2>&1 \
-    | grep -v -i 'warp\|warnings.warn' | tail -5
+    | grep -v -E "$NOISE" | tail -5
 }
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 export JAX_COMPILATION_CACHE_DIR=$cache
@@ -243,16 +246,17 @@ case "${1:-levers}" in
     bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax"
     ;;
   warp)  # second call: unpack warp-lang into the site of the first, then in one process the
-    # G1 rows with MJX-JAX (the baseline, compiled from the cache of `warp_stage`) and with
-    # MuJoCo Warp (physics.impl=warp), then Oli physics-only with both backends
+    # G1 rows with MuJoCo Warp (physics.impl=warp) and with MJX-JAX (the baseline, compiled
+    # from the cache of `warp_stage`; second, so a step limit cuts the baseline, not Warp),
+    # then Oli physics-only with both backends
     site=${SITE:-/tmp/site}
     python3 -c "import warp" 2>/dev/null || cat .warp_a/part.* .warp_b/part.* | python3 -c \
       "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall(sys.argv[1])" \
       "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
     bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "jax" --variant "warp $P.impl=warp"
+      --variant "warp $P.impl=warp" --variant "jax"
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI \
-      --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "jax" --variant "warp $P.impl=warp"
+      --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
     ;;
   peer_warp)  # third call on the machine of `warp` (warp-lang in /tmp/site), with
     # Playground's wheels (.whl_peer) installed there: the G1 target with both pipelines
