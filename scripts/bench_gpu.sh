@@ -53,7 +53,7 @@ warp_rows="--methods pvp --skip env,rollout,update"  # the warp plans' G1 rows
 [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] && warp_rows=$PHYSICS_ONLY
 # Log noise dropped from the steps' output: Warp's banner and per-kernel load lines,
 # deprecation warnings. (Not every line naming Warp: that dropped the rows of Warp variants.)
-NOISE='^Module .* load on device|^Warp [0-9]|^ +(CUDA Toolkit|Devices:|"cpu"|"cuda:|Kernel cache)|jaxopt|warnings.warn'
+NOISE='^Module .* load on device|^Warp [0-9]|^ +/.*/warp/[0-9.]+$|^ +(CUDA Toolkit|Devices:|"cpu"|"cuda:|Kernel cache)|jaxopt|warnings.warn'
 bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   local name=$1 limit=$2 dest rounds="--rounds ${ROUNDS:-3}"; shift 2
   dest=$(realpath "$out")
@@ -72,7 +72,7 @@ peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics b
   echo "=== peer ($(date +%T))"
   (cd "$out" && IMPL=${PEER_IMPL:-jax} STEPS=${PEER_STEPS:-5000000} NUM_EVALS=6 RUN_EVALS=0 BATCHES=8192 \
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
-     | grep -v -i -E "$NOISE|please increase|print warning" | tee peer.log | tail -3)
+     | grep -v -E "$NOISE" | grep -v -i "please increase\|print warning" | tee peer.log | tail -3)
 }
 train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
   # RESUME=1 and an earlier run there (same warm machine) it continues that run instead
