@@ -19,10 +19,11 @@
 #   OUT=results bash scripts/bench_gpu.sh align_ab  # Oli: learner with / without padded GEMMs
 #   OUT=results bash scripts/bench_gpu.sh g1_levers  # G1 8192 physics levers
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
-#   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .whl_lite, .warp_a
-#   OUT=results bash scripts/bench_gpu.sh warp  # next call, same machine: MuJoCo Warp rows; carry .warp_b
-#   OUT=results bash scripts/bench_gpu.sh peer_warp  # third call: G1 Warp training, the peer on Warp;
-#     carry .whl_peer, .peer
+#   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .dev_site, .dev_warp_a
+#   OUT=results bash scripts/bench_gpu.sh warp  # next call, same machine: G1 on MuJoCo Warp, the
+#     peer on Warp; carry .dev_warp_b, .dev_peer, .peer
+# Every call first runs `bash scripts/device_site.sh && export PYTHONPATH=/tmp/site:$PWD`
+# with .dev_site carried (scripts/pack_device.sh builds the bundle).
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
 #
 # Update-only and training rows are re-timed in turn ROUNDS (default 3) times after all
@@ -237,32 +238,25 @@ case "${1:-levers}" in
       mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
     done
     ;;
-  warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s):
-    # the G1 MJX-JAX rows, which also fill the compilation cache for the baseline rows of
-    # `warp`. warp-lang (79 MB packed) is over one call's carry, so its parts travel as
-    # .warp_a (this call, with .whl_lite) and .warp_b (the next call); .warp_a stays in
-    # the tree between the calls. WARP_PHYSICS_ONLY=1 (both calls) keeps only the
-    # physics-only rows.
+  warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
+    # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the
+    # baseline of `warp`. warp-lang (79 MB packed) is over one call's carry; its part a
+    # stays in the tree for the next call. WARP_PHYSICS_ONLY=1 (both calls) keeps only
+    # the physics-only rows.
     bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax"
     ;;
-  warp)  # second call: unpack warp-lang into the site of the first, then in one process the
-    # G1 rows with MuJoCo Warp (physics.impl=warp) and with MJX-JAX (the baseline, compiled
-    # from the cache of `warp_stage`; second, so a step limit cuts the baseline, not Warp),
-    # then Oli physics-only with both backends
-    site=${SITE:-/tmp/site}
-    python3 -c "import warp" 2>/dev/null || cat .warp_a/part.* .warp_b/part.* | python3 -c \
-      "import sys, tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall(sys.argv[1])" \
-      "$site" || { echo "warp-lang did not unpack into $site"; exit 3; }
-    bench g1_warp ${WARP_S:-400} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "warp $P.impl=warp" --variant "jax"
-    [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || bench oli_physics_warp 150 --config $OLI \
-      --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
-    ;;
-  peer_warp)  # third call on the machine of `warp` (warp-lang in /tmp/site), with
-    # Playground's wheels (.whl_peer) installed there: the G1 target with both pipelines
-    # on MuJoCo Warp, our PPO+PvP row first (its compile cached by `warp`), then the peer
-    python3 -c "import warp" 2>/dev/null || { echo "warp-lang missing: run warp first"; exit 3; }
-    PEER_IMPL=warp G1_METHODS=pvp G1_VARIANT="warp $P.impl=warp" bash "$0" g1_vs_peer
+  warp)  # second call, same machine, carrying .dev_warp_b, .dev_peer and .peer: the G1 rows
+    # on MuJoCo Warp (physics.impl=warp), then the peer on Warp (Playground's own default)
+    # in what is left of PLAN_S, then Oli physics-only with both backends if 90 s are left
+    python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after warp_stage"; exit 3; }
+    bench g1_warp ${WARP_S:-250} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
+      --variant "warp $P.impl=warp"
+    left=$(( ${PLAN_S:-570} - SECONDS ))
+    if ! python3 -c "import mujoco_playground" 2>/dev/null; then echo "no Playground: the peer skipped"
+    elif [ "$left" -gt 60 ]; then PEER_IMPL=warp peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
+    left=$(( ${PLAN_S:-570} - SECONDS ))
+    [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || [ "$left" -lt 90 ] || bench oli_physics_warp "$left" \
+      --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
@@ -270,5 +264,5 @@ case "${1:-levers}" in
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | warp_stage | warp | peer_warp)"; exit 2 ;;
+       "precision_learning | warp_stage | warp)"; exit 2 ;;
 esac

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Packs the device bundle (git-ignored folders, one call carries 64 MiB at most, the tree
+# included) from the wheels of ../shared/device/make_wheels.sh in .whl:
+#   .dev_site/site.tar.xz  every package of .whl but the peer's, installed for Python 3.12
+#                          (the device's) without MJX's test data: 29 MB against 51 MB
+#                          of wheels, so any call has room left (e.g. for .jaxcache)
+#   .dev_warp_a/, .dev_warp_b/  warp-lang as an xz tarball (without its CPU kernel
+#                          compiler warp-clang.so, tests and examples: 79 MB against the
+#                          149 MB wheel), split so that part a travels with .dev_site
+#   .dev_peer/peer.tar.xz  Playground and mediapy (the peer's), installed the same way
+# So MuJoCo Warp and the peer need two calls on one warm machine: carry
+# [".dev_site", ".dev_warp_a"], then [".dev_warp_b", ".dev_peer", ".peer"].
+# scripts/device_site.sh unpacks whatever was carried into /tmp/site on the device.
+# Run from the repository root; xz -9 takes about 7 minutes on 2 cores.
+set -euo pipefail
+python=${PYTHON312:-python3.12}   # pip installs cp312 wheels only from a Python 3.12
+warp_version=${WARP_VERSION:-1.19.0}   # the one mujoco-mjx 4.1.0 pins
+limit=$((64 * 1024 * 1024 - 300 * 1024))   # a call's carry, less a margin
+tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+install() {  # dir wheels...: pip's --target install (as on the device), then xz'd
+  local dir=$work/$1; shift
+  "$python" -m pip install -q --no-index --no-deps --no-compile --target "$dir" "$@"
+}
+lite=() peer=()
+for f in .whl/*.whl; do  # lxml, which Playground needs, is on the device
+  case $(basename "$f") in playground-*|mediapy-*) peer+=("$f") ;; lxml-*) ;; *) lite+=("$f") ;; esac
+done
+install site "${lite[@]}"
+install peer "${peer[@]}"
+"$python" -m pip install -q --no-deps --no-compile --target "$work/warp" "warp-lang==$warp_version"
+rm -rf "$work/site/mujoco/mjx/test_data" "$work/site/bin" "$work/peer/bin"
+rm -rf .dev_site .dev_warp_a .dev_warp_b .dev_peer
+mkdir -p .dev_site .dev_warp_a .dev_warp_b .dev_peer
+tar cf - -C "$work/site" . | xz -9 -T2 > .dev_site/site.tar.xz
+tar cf - -C "$work/peer" . | xz -9 -T2 > .dev_peer/peer.tar.xz
+tar cf - -C "$work/warp" --exclude=warp/tests --exclude=warp/examples \
+  --exclude=warp/bin/warp-clang.so --exclude=__pycache__ warp | xz -9 -T2 > "$work/warp.tar.xz"
+first=$((limit - tree - $(stat -c %s .dev_site/site.tar.xz)))
+head -c "$first" "$work/warp.tar.xz" > .dev_warp_a/part.00
+tail -c +"$((first + 1))" "$work/warp.tar.xz" > .dev_warp_b/part.01
+du -sb .dev_site .dev_warp_a .dev_warp_b .dev_peer
