@@ -75,6 +75,11 @@ peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics b
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
      | grep -v -E "$NOISE" | grep -v -i "please increase\|print warning" | tee peer.log | tail -3)
 }
+peer_rest() {  # the peer in what is left of PLAN_S seconds (the call's limit less the
+  # install), if that is over a minute
+  local left=$(( ${PLAN_S:-570} - SECONDS ))
+  if [ "$left" -gt 60 ]; then peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
+}
 train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
   # RESUME=1 and an earlier run there (same warm machine) it continues that run instead
   local run=$1 limit=$2; shift 2
@@ -127,8 +132,7 @@ case "${1:-levers}" in
     bench g1_8192 ${G1_S:-250} --config $G1 --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
       --skip env,rollout,physics,update ${G1_LEVER:+--variant default --variant "$G1_LEVER"} \
       ${G1_VARIANT:+--variant "$G1_VARIANT"}
-    left=$(( ${PLAN_S:-570} - SECONDS ))
-    if [ "$left" -gt 60 ]; then peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
+    peer_rest
     ;;
   learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
     # per method with a trace summary per row (where the SRL time goes), then bf16
@@ -251,9 +255,8 @@ case "${1:-levers}" in
     python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after warp_stage"; exit 3; }
     bench g1_warp ${WARP_S:-250} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
       --variant "warp $P.impl=warp"
-    left=$(( ${PLAN_S:-570} - SECONDS ))
-    if ! python3 -c "import mujoco_playground" 2>/dev/null; then echo "no Playground: the peer skipped"
-    elif [ "$left" -gt 60 ]; then PEER_IMPL=warp peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
+    if python3 -c "import mujoco_playground" 2>/dev/null; then PEER_IMPL=warp peer_rest
+    else echo "no Playground: the peer skipped"; fi
     left=$(( ${PLAN_S:-570} - SECONDS ))
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || [ "$left" -lt 90 ] || bench oli_physics_warp "$left" \
       --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"

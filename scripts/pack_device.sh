@@ -19,7 +19,7 @@ limit=$((64 * 1024 * 1024 - 300 * 1024))   # a call's carry, less a margin
 tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-install() {  # dir wheels...: pip's --target install (as on the device), then xz'd
+install() {  # dir wheels...: pip's --target install of local wheels, as on the device
   local dir=$work/$1; shift
   "$python" -m pip install -q --no-index --no-deps --no-compile --target "$dir" "$@"
 }
