@@ -251,10 +251,12 @@ case "${1:-levers}" in
     ;;
   warp)  # second call, same machine, carrying .dev_warp_b, .dev_peer and .peer: the G1 rows
     # on MuJoCo Warp (physics.impl=warp), then the peer on Warp (Playground's own default)
-    # in what is left of PLAN_S, then Oli physics-only with both backends if 90 s are left
+    # in what is left of PLAN_S, then Oli physics-only with both backends if 90 s are left.
+    # WARP_BASELINE=1 adds the MJX-JAX rows after Warp's in the same process (when
+    # warp_stage ran physics-only, to spare device time)
     python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after warp_stage"; exit 3; }
     bench g1_warp ${WARP_S:-250} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "warp $P.impl=warp"
+      --variant "warp $P.impl=warp" ${WARP_BASELINE:+--variant jax}
     if python3 -c "import mujoco_playground" 2>/dev/null; then PEER_IMPL=warp peer_rest
     else echo "no Playground: the peer skipped"; fi
     left=$(( ${PLAN_S:-570} - SECONDS ))
