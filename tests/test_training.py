@@ -1,6 +1,7 @@
 """The jitted training loop: every method runs, PPO and PPO+PvP learn the pointmass
 task, seeds are independent, resume is exact, NaN updates are skipped, time-outs keep
-their final observation, 2 devices == 1 device, and config errors name the key."""
+their final observation, 2 devices == 1 device, the loop runs on MuJoCo Warp's physics,
+and config errors name the key."""
 
 import os
 import pathlib
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 import envs
+from envs import velocity
 from pvp_jax.config import ConfigError, default_config, tiny_config, validate
 from pvp_jax.training import make_trainer, wrap_env
 
@@ -260,6 +262,26 @@ def test_every_method_runs_on_the_oli_velocity_env(method):
     assert np.all(np.isfinite(metrics["srl/loss"])) and np.all(metrics["srl/loss"] != 0)
   action = trainer.policy_fn(trainer.deploy_params(state))(jnp.zeros(trainer.proprio_dim))
   assert action.shape == (31,)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not velocity.warp_installed(), reason="physics.impl='warp' needs warp-lang")
+def test_pvp_runs_on_mujoco_warp():
+  """The whole loop (rollout scan, GAE, PPO + PvP update, donated state) on MuJoCo Warp's
+  physics: the trainer sizes Warp's one contact pool for its batch of envs, and no
+  contact is dropped."""
+  cfg = tiny_config("pvp", num_envs=2, num_steps=4)
+  cfg.env.name = "Unitree-G1-29dof-Velocity"
+  cfg.env.episode_length = 1000
+  cfg.env.overrides.physics = dict(impl="warp")
+  trainer = make_trainer(cfg)
+  state, metrics = trainer.run(trainer.init(), 2)
+  metrics = jax.device_get(metrics)
+  assert int(state.iteration) == 2
+  np.testing.assert_array_equal(metrics["env/physics/buffer_overflow"], 0)
+  assert np.all(metrics["learner/nonfinite_skips"] == 0)
+  for key in ("srl/loss", "env/kpi/lin_vel_error", "reward/raw_mean"):
+    assert np.all(np.isfinite(metrics[key])), key
 
 
 def test_aligned_matmuls_pad_inside_the_program_only(two_iterations):
