@@ -275,7 +275,7 @@ def test_pvp_runs_on_mujoco_warp():
   cfg.env.episode_length = 1000
   cfg.env.overrides.physics = dict(impl="warp")
   trainer = make_trainer(cfg)
-  state, metrics = trainer.run(trainer.init(), 2)
+  state, metrics = trainer.run(trainer.init(), 2, donate=True)  # as the CLI runs it
   metrics = jax.device_get(metrics)
   assert int(state.iteration) == 2
   np.testing.assert_array_equal(metrics["env/physics/buffer_overflow"], 0)
