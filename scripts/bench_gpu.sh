@@ -75,9 +75,11 @@ peer() {  # seconds. MuJoCo Playground's G1 + Brax PPO (PEER_IMPL: its physics b
      timeout "$1" python3 "$OLDPWD/.peer/peer_playground_g1.py" 2>&1 \
      | grep -v -E "$NOISE" | grep -v -i "please increase\|print warning" | tee peer.log | tail -3)
 }
-peer_rest() {  # the peer in what is left of PLAN_S seconds (the call's limit less the
-  # install), if that is over a minute
-  local left=$(( ${PLAN_S:-570} - SECONDS ))
+plan_left() {  # seconds left of PLAN_S (the call's limit less the install)
+  echo $(( ${PLAN_S:-570} - SECONDS ))
+}
+peer_rest() {  # the peer in what is left of PLAN_S, if that is over a minute
+  local left=$(plan_left)
   if [ "$left" -gt 60 ]; then peer "$left"; else echo "only ${left} s left: the peer skipped"; fi
 }
 train_run() {  # run_dir seconds args...: the training CLI with args into run_dir; with
@@ -259,7 +261,7 @@ case "${1:-levers}" in
       --variant "warp $P.impl=warp" ${WARP_BASELINE:+--variant jax}
     if python3 -c "import mujoco_playground" 2>/dev/null; then PEER_IMPL=warp peer_rest
     else echo "no Playground: the peer skipped"; fi
-    left=$(( ${PLAN_S:-570} - SECONDS ))
+    left=$(plan_left)
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || [ "$left" -lt 90 ] || bench oli_physics_warp "$left" \
       --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
     ;;
