@@ -1,4 +1,5 @@
-"""Shared test configuration: CPU-only JAX, GPU marker, the ../shared reference folder."""
+"""Shared test configuration: CPU-only JAX, the gpu and warp markers, the ../shared
+reference folder."""
 
 import os
 import pathlib
@@ -20,13 +21,20 @@ def _has_gpu() -> bool:
     return False
 
 
+def _has_warp() -> bool:
+  from envs import velocity
+  return velocity.warp_installed()
+
+
 def pytest_collection_modifyitems(config, items):
-  if _has_gpu():
-    return
-  skip = pytest.mark.skip(reason="needs a GPU")
-  for item in items:
-    if "gpu" in item.keywords:
-      item.add_marker(skip)
+  """Skips `gpu` tests without a GPU and `warp` tests without MuJoCo Warp (warp-lang)."""
+  missing = {"gpu": (_has_gpu, "needs a GPU"),
+             "warp": (_has_warp, "physics.impl='warp' needs warp-lang")}
+  for marker, (available, reason) in missing.items():
+    marked = [item for item in items if marker in item.keywords]
+    if marked and not available():
+      for item in marked:
+        item.add_marker(pytest.mark.skip(reason=reason))
 
 
 @pytest.fixture(scope="session")

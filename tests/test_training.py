@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 import envs
-from envs import velocity
 from pvp_jax.config import ConfigError, default_config, tiny_config, validate
 from pvp_jax.training import make_trainer, wrap_env
 
@@ -265,7 +264,7 @@ def test_every_method_runs_on_the_oli_velocity_env(method):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not velocity.warp_installed(), reason="physics.impl='warp' needs warp-lang")
+@pytest.mark.warp
 def test_pvp_runs_on_mujoco_warp():
   """The whole loop (rollout scan, GAE, PPO + PvP update, donated state) on MuJoCo Warp's
   physics: the trainer sizes Warp's one contact pool for its batch of envs, and no

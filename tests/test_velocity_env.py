@@ -637,10 +637,6 @@ def test_rough_scene_rejects_feet_mjx_cannot_collide_with_a_heightfield(tmp_path
 
 # ------------------------------------------------------------------ MuJoCo Warp backend
 
-needs_warp = pytest.mark.skipif(not velocity.warp_installed(),
-                                reason="physics.impl='warp' needs warp-lang")
-
-
 def test_warp_buffers_bound_the_pairs_contacts():
   # G1: 8 foot spheres on the plane (1 contact each) + 7 capsule self pairs (2 each);
   # Oli: 2 foot boxes on the plane (4 each) + 5 capsule pairs; 4 rows per pyramidal contact
@@ -659,7 +655,7 @@ def test_warp_impl_without_warp_lang_fails_naming_the_key():
     envs.make(OLI, physics=dict(impl="warp"))
 
 
-@needs_warp
+@pytest.mark.warp
 @pytest.mark.parametrize("batched", [G1], indirect=True)
 def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
   warp = envs.make(G1, physics=dict(impl="warp")).for_batch(NUM_ENVS)
@@ -682,7 +678,7 @@ def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
     assert np.all(np.isfinite(np.asarray(leaf)))
 
 
-@needs_warp
+@pytest.mark.warp
 def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow(capfd):
   # a standing G1 touches the floor with 8 foot spheres
   with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
