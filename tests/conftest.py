@@ -28,9 +28,9 @@ def _has_warp() -> bool:
 
 def pytest_collection_modifyitems(config, items):
   """Skips `gpu` tests without a GPU and `warp` tests without MuJoCo Warp (warp-lang)."""
-  missing = {"gpu": (_has_gpu, "needs a GPU"),
-             "warp": (_has_warp, "physics.impl='warp' needs warp-lang")}
-  for marker, (available, reason) in missing.items():
+  needs = {"gpu": (_has_gpu, "needs a GPU"),
+           "warp": (_has_warp, "physics.impl='warp' needs warp-lang")}
+  for marker, (available, reason) in needs.items():
     marked = [item for item in items if marker in item.keywords]
     if marked and not available():
       for item in marked:
