@@ -17,7 +17,7 @@ from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
 from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
-from pvp_jax.srl.spr import window_valid
+from pvp_jax.srl.spr import OnlinePredictor, Projector, project_predict, window_valid
 from pvp_jax.srl.vae import gaussian_kl_to_standard
 from pvp_jax.training import Trainer, make_trainer, shared_input_keys
 
@@ -221,6 +221,26 @@ def test_spr_window_gather_follows_time_within_one_env():
   np.testing.assert_array_equal(batch["seq_x"][1, :, 0], x[1:5, 1, 0])
   np.testing.assert_array_equal(batch["seq_action"][2, :, 0], x[2:5, 0, 0] * 10)
   np.testing.assert_array_equal(batch["seq_valid"], [True, False, True])
+
+
+def test_spr_folded_projector_is_the_projector_then_the_predictor():
+  """The fold changes the arithmetic, not the function or its gradients."""
+  k = jax.random.split(jax.random.PRNGKey(0), 3)
+  z = jax.random.normal(k[0], (4, 3, 8))
+  params = {"projector": Projector(16).init(k[1], z),
+            "predictor": OnlinePredictor(16).init(k[2], jnp.zeros((1, 16)))}
+  params = jax.tree.map(lambda p: p + 0.1, params)   # non-zero biases
+
+  def unfolded(p, z):
+    return OnlinePredictor(16).apply(p["predictor"], Projector(16).apply(p["projector"], z))
+
+  def folded(p, z):
+    return project_predict(p["projector"], p["predictor"], z)
+  np.testing.assert_allclose(folded(params, z), unfolded(params, z), rtol=1e-5, atol=1e-6)
+  objective = lambda f: lambda p, z: jnp.sum(jnp.sin(f(p, z)))  # noqa: E731
+  grads = [jax.grad(objective(f), argnums=(0, 1))(params, z) for f in (folded, unfolded)]
+  for a, b in zip(*map(jax.tree.leaves, grads)):
+    np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
 def test_spr_loss_uses_valid_windows_and_ema_target():

@@ -3,7 +3,8 @@ an EMA target encoder + projector under stop-gradient.
 
 z_0 = f(aug(o_t)), z_{k} = T([z_{k-1}; a_{t+k-1}]) with T = Linear(F+A, 512)-ReLU-
 Linear(512, F); y_k = q(g(z_k)) with projector g: F->256 and predictor q: 256->256-ReLU->256;
-target t_k = g'(f'(aug(o_{t+k}))), (f', g') an EMA of (f, g) with rate tau.
+target t_k = g'(f'(aug(o_{t+k}))), (f', g') an EMA of (f, g) with rate tau. The online
+branch computes q(g(z)) with the linear g folded into q's first layer (`project_predict`).
 Loss per window = sum_k || y_k/|y_k| - t_k/|t_k| ||^2 (mean over k with
 `average_over_horizon`); windows that cross an episode end are masked out by the trainer
 (`seq_valid`). The reference code uses tau = 0 (a copy); the paper says EMA: default 0.99.
@@ -58,6 +59,23 @@ class OnlinePredictor(nn.Module):
     return nn.Dense(self.dim, dtype=self.dtype)(h).astype(jnp.float32)
 
 
+def project_predict(projector_params, predictor_params, z, dtype=jnp.float32):
+  """OnlinePredictor(Projector(z)) with the linear projector folded into the predictor's
+  first layer, (z W_g + b_g) W_1 + b_1 = z (W_g W_1) + (b_g W_1 + b_1): the same function
+  and gradients (the fold is differentiated through), without the 256 x 256 GEMM per
+  latent in the forward and both backward products (XLA's count: -12% of SPR's FLOPs
+  over PPO). The params keep their layout, so the EMA target projector is unchanged."""
+  g = projector_params["params"]["Dense_0"]
+  first, second = (predictor_params["params"][k] for k in ("Dense_0", "Dense_1"))
+  product = lambda a, b: jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
+  folded = {"kernel": product(g["kernel"], first["kernel"]),
+            "bias": product(g["bias"], first["kernel"]) + first["bias"]}
+  dense = nn.Dense(first["kernel"].shape[1], dtype=dtype)
+  h = nn.relu(dense.apply({"params": folded}, z))
+  out = nn.Dense(second["kernel"].shape[1], dtype=dtype).apply({"params": second}, h)
+  return out.astype(jnp.float32)
+
+
 def _normalize(v):
   return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-8)
 
@@ -108,15 +126,15 @@ class SPR(SRLMethod):
     num_samples, horizon = seq_a.shape[:2]
     k_online, k_target = jax.random.split(rng)
     z = encode(encoder_params, self.augment(k_online, seq_x[:, 0]))
-    transition, projector, predictor = self._modules(z.shape[-1])
+    transition, projector, _ = self._modules(z.shape[-1])
     latents = []
     for k in range(horizon):   # the latent rollout is sequential ...
       z = transition.apply(params["transition"], z, seq_a[:, k])
       latents.append(z)
     # ... the projections and the K target steps are not: one call each over all steps
     # (fewer, larger GPU kernels than one per step).
-    y = predictor.apply(params["predictor"],
-                        projector.apply(params["projector"], jnp.stack(latents, axis=1)))
+    y = project_predict(params["projector"], params["predictor"], jnp.stack(latents, axis=1),
+                        self.dtype)
     future = seq_x[:, 1:].reshape((num_samples * horizon, seq_x.shape[-1]))
     target = projector.apply(extra["target_projector"],
                              encode(extra["target_encoder"], self.augment(k_target, future)))
