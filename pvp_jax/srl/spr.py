@@ -70,8 +70,7 @@ def project_predict(projector_params, predictor_params, z, dtype=jnp.float32):
   product = lambda a, b: jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
   folded = {"kernel": product(g["kernel"], first["kernel"]),
             "bias": product(g["bias"], first["kernel"]) + first["bias"]}
-  dense = nn.Dense(first["kernel"].shape[1], dtype=dtype)
-  h = nn.relu(dense.apply({"params": folded}, z))
+  h = nn.relu(nn.Dense(first["kernel"].shape[1], dtype=dtype).apply({"params": folded}, z))
   out = nn.Dense(second["kernel"].shape[1], dtype=dtype).apply({"params": second}, h)
   return out.astype(jnp.float32)
 
