@@ -235,7 +235,7 @@ def test_spr_folded_projector_is_the_projector_then_the_predictor():
     return OnlinePredictor(16).apply(p["predictor"], Projector(16).apply(p["projector"], z))
 
   def folded(p, z):
-    return project_predict(p["projector"], p["predictor"], z)
+    return project_predict(OnlinePredictor(16), p["projector"], p["predictor"], z)
   np.testing.assert_allclose(folded(params, z), unfolded(params, z), rtol=1e-5, atol=1e-6)
   objective = lambda f: lambda p, z: jnp.sum(jnp.sin(f(p, z)))  # noqa: E731
   grads = [jax.grad(objective(f), argnums=(0, 1))(params, z) for f in (folded, unfolded)]

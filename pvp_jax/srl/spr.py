@@ -59,20 +59,18 @@ class OnlinePredictor(nn.Module):
     return nn.Dense(self.dim, dtype=self.dtype)(h).astype(jnp.float32)
 
 
-def project_predict(projector_params, predictor_params, z, dtype=jnp.float32):
-  """OnlinePredictor(Projector(z)) with the linear projector folded into the predictor's
-  first layer, (z W_g + b_g) W_1 + b_1 = z (W_g W_1) + (b_g W_1 + b_1): the same function
-  and gradients (the fold is differentiated through), without the 256 x 256 GEMM per
-  latent in the forward and both backward products (XLA's count: -12% of SPR's FLOPs
-  over PPO). The params keep their layout, so the EMA target projector is unchanged."""
+def project_predict(predictor: OnlinePredictor, projector_params, predictor_params, z):
+  """predictor(Projector(z)) with the linear projector folded into the predictor's first
+  layer, (z W_g + b_g) W_1 + b_1 = z (W_g W_1) + (b_g W_1 + b_1): the same function and
+  gradients (the fold is differentiated through), without the 256 x 256 GEMM per latent
+  in the forward and both backward products (XLA's count: -12% of SPR's FLOPs over PPO).
+  The params keep their layout, so the EMA target projector is unchanged."""
   g = projector_params["params"]["Dense_0"]
-  first, second = (predictor_params["params"][k] for k in ("Dense_0", "Dense_1"))
+  first = predictor_params["params"]["Dense_0"]
   product = lambda a, b: jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
   folded = {"kernel": product(g["kernel"], first["kernel"]),
             "bias": product(g["bias"], first["kernel"]) + first["bias"]}
-  h = nn.relu(nn.Dense(first["kernel"].shape[1], dtype=dtype).apply({"params": folded}, z))
-  out = nn.Dense(second["kernel"].shape[1], dtype=dtype).apply({"params": second}, h)
-  return out.astype(jnp.float32)
+  return predictor.apply({"params": {**predictor_params["params"], "Dense_0": folded}}, z)
 
 
 def _normalize(v):
@@ -125,15 +123,15 @@ class SPR(SRLMethod):
     num_samples, horizon = seq_a.shape[:2]
     k_online, k_target = jax.random.split(rng)
     z = encode(encoder_params, self.augment(k_online, seq_x[:, 0]))
-    transition, projector, _ = self._modules(z.shape[-1])
+    transition, projector, predictor = self._modules(z.shape[-1])
     latents = []
     for k in range(horizon):   # the latent rollout is sequential ...
       z = transition.apply(params["transition"], z, seq_a[:, k])
       latents.append(z)
     # ... the projections and the K target steps are not: one call each over all steps
     # (fewer, larger GPU kernels than one per step).
-    y = project_predict(params["projector"], params["predictor"], jnp.stack(latents, axis=1),
-                        self.dtype)
+    y = project_predict(predictor, params["projector"], params["predictor"],
+                        jnp.stack(latents, axis=1))
     future = seq_x[:, 1:].reshape((num_samples * horizon, seq_x.shape[-1]))
     target = projector.apply(extra["target_projector"],
                              encode(extra["target_encoder"], self.augment(k_target, future)))
