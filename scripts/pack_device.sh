@@ -11,9 +11,18 @@
 # So MuJoCo Warp and the peer need two calls on one warm machine: carry
 # [".dev_site", ".dev_warp_a"], then [".dev_warp_b", ".dev_peer", ".peer"].
 # scripts/device_site.sh unpacks whatever was carried into /tmp/site on the device.
-# Run from the repository root; xz -9 takes about 7 minutes on 2 cores.
+# Run from the repository root; xz -9 takes about 7 minutes on 2 cores. make_wheels.sh
+# stops at the first package not installed here (`pip show` fails under pipefail), so
+# the peer's wheels come separately:
+#   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 \
+#     --platform any -d .whl playground mediapy
 set -euo pipefail
 python=${PYTHON312:-python3.12}   # pip installs cp312 wheels only from a Python 3.12
+if ! "$python" -V > /dev/null 2>&1 && command -v pyenv > /dev/null; then
+  # pyenv's shim refuses a version that is installed but not selected
+  python=$(ls -d "$(pyenv root)"/versions/3.12*/bin/python3.12 2>/dev/null | tail -1)
+fi
+"${python:-false}" -V > /dev/null 2>&1 || { echo "no Python 3.12 found: set PYTHON312" >&2; exit 1; }
 warp_version=${WARP_VERSION:-1.19.0}   # the one mujoco-mjx 4.1.0 pins
 limit=$((64 * 1024 * 1024 - 300 * 1024))   # a call's carry, less a margin
 tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
@@ -27,6 +36,7 @@ lite=() peer=()
 for f in .whl/*.whl; do  # lxml, which Playground needs, is on the device
   case $(basename "$f") in playground-*|mediapy-*) peer+=("$f") ;; lxml-*) ;; *) lite+=("$f") ;; esac
 done
+[ ${#peer[@]} -eq 2 ] || { echo "want one playground and one mediapy wheel in .whl (see the top)" >&2; exit 1; }
 install site "${lite[@]}"
 install peer "${peer[@]}"
 "$python" -m pip install -q --no-deps --no-compile --target "$work/warp" "warp-lang==$warp_version"
