@@ -20,7 +20,7 @@ set -euo pipefail
 python=${PYTHON312:-python3.12}   # pip installs cp312 wheels only from a Python 3.12
 if ! "$python" -V > /dev/null 2>&1 && command -v pyenv > /dev/null; then
   # pyenv's shim refuses a version that is installed but not selected
-  python=$(ls -d "$(pyenv root)"/versions/3.12*/bin/python3.12 2>/dev/null | tail -1)
+  python=$(ls -d "$(pyenv root)"/versions/3.12*/bin/python3.12 2>/dev/null | tail -1 || true)
 fi
 "${python:-false}" -V > /dev/null 2>&1 || { echo "no Python 3.12 found: set PYTHON312" >&2; exit 1; }
 warp_version=${WARP_VERSION:-1.19.0}   # the one mujoco-mjx 4.1.0 pins
