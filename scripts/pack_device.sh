@@ -8,6 +8,8 @@
 #                          compiler warp-clang.so, tests and examples: 79 MB against the
 #                          149 MB wheel), split so that part a travels with .dev_site
 #   .dev_peer/peer.tar.xz  Playground and mediapy (the peer's), installed the same way
+#   .peer/peer_playground_g1.py  ../shared/device's peer script, reading NUM_EVALS and
+#                          RUN_EVALS (Brax's num_evals, run_evals) from the environment
 # So MuJoCo Warp and the peer need two calls on one warm machine: carry
 # [".dev_site", ".dev_warp_a"], then [".dev_warp_b", ".dev_peer", ".peer"].
 # scripts/device_site.sh unpacks whatever was carried into /tmp/site on the device.
@@ -32,6 +34,18 @@ install() {  # dir wheels...: pip's --target install of local wheels, as on the 
   local dir=$work/$1; shift
   "$python" -m pip install -q --no-index --no-deps --no-compile --target "$dir" "$@"
 }
+peer_script=../shared/device/peer_playground_g1.py
+mkdir -p .peer
+"$python" - "$peer_script" .peer/peer_playground_g1.py <<'EOF'
+import sys
+src = open(sys.argv[1]).read()
+evals = "params.update(num_timesteps=STEPS, num_evals=3)"
+if src.count(evals) != 1:
+    sys.exit(f"{sys.argv[1]}: want one line '{evals}' to read NUM_EVALS and RUN_EVALS")
+open(sys.argv[2], "w").write(src.replace(evals, (
+    'params.update(num_timesteps=STEPS, num_evals=int(os.environ.get("NUM_EVALS", "3")),\n'
+    '              run_evals=os.environ.get("RUN_EVALS", "1") != "0")')))
+EOF
 lite=() peer=()
 for f in .whl/*.whl; do  # lxml, which Playground needs, is on the device
   case $(basename "$f") in playground-*|mediapy-*) peer+=("$f") ;; lxml-*) ;; *) lite+=("$f") ;; esac
