@@ -46,6 +46,26 @@ open(sys.argv[2], "w").write(src.replace(evals, (
     'params.update(num_timesteps=STEPS, num_evals=int(os.environ.get("NUM_EVALS", "3")),\n'
     '              run_evals=os.environ.get("RUN_EVALS", "1") != "0")')))
 EOF
+# make_wheels.sh adds to .whl and never removes: a wheel left from an earlier install
+# (mujoco 4.2.0 beside mjx 4.1.0 on 2026-12-19) would ship a mix the tests never ran
+python3 - .whl/*.whl <<'EOF' || exit 1
+import importlib.metadata as md, re, sys
+seen, bad = {}, []
+for path in sys.argv[1:]:
+    name, version = path.rsplit("/", 1)[-1].split("-")[:2]
+    key = re.sub(r"[-_.]+", "-", name).lower()
+    if key in seen:
+        bad.append(f"{key}: two wheels, {seen[key]} and {version}")
+    seen[key] = version
+    try:
+        here = md.version(key)
+    except md.PackageNotFoundError:
+        continue  # the peer's packages are not installed here
+    if here != version:
+        bad.append(f"{key}: wheel {version}, installed here {here}")
+if bad:
+    sys.exit("stale wheels in .whl (delete them, rerun make_wheels.sh):\n  " + "\n  ".join(bad))
+EOF
 lite=() peer=()
 for f in .whl/*.whl; do  # lxml, which Playground needs, is on the device
   case $(basename "$f") in playground-*|mediapy-*) peer+=("$f") ;; lxml-*) ;; *) lite+=("$f") ;; esac
