@@ -48,7 +48,7 @@ open(sys.argv[2], "w").write(src.replace(evals, (
 EOF
 # make_wheels.sh adds to .whl and never removes: a wheel left from an earlier install
 # (mujoco 4.2.0 beside mjx 4.1.0 on 2026-12-19) would ship a mix the tests never ran
-python3 - .whl/*.whl <<'EOF' || exit 1
+python3 - .whl/*.whl <<'EOF'   # under set -e, a refusal stops the pack
 import importlib.metadata as md, re, sys
 seen, bad = {}, []
 for path in sys.argv[1:]:
