@@ -77,6 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--seeds", type=int, default=1, help="seeds per point (vmapped)")
   parser.add_argument("--jobs", type=int, default=1,
                       help="points run at once, one per GPU (subprocesses)")
+  parser.add_argument("--compilation_cache", default=None, metavar="DIR",
+                      help="JAX's persistent compilation cache, shared by the points; empty "
+                      "turns it off (default: $JAX_COMPILATION_CACHE_DIR, else "
+                      f"{train.DEFAULT_COMPILATION_CACHE})")
   args = parser.parse_args(argv)
   if args.seeds < 1:
     parser.error(f"--seeds {args.seeds}: must be >= 1")
@@ -109,11 +113,13 @@ def main(argv: Sequence[str] | None = None) -> int:
   print(f"[sweep] {len(points)} points x {args.seeds} seeds; {len(todo)} to run")
 
   if args.jobs == 1:
+    train.use_compilation_cache(args.compilation_cache)
     for _, config, workdir in todo:
       print(f"[sweep] {workdir.name}")
       train.run(config, workdir, resume=train.has_checkpoint(workdir))
     return 0
 
+  cache = train.compilation_cache_folder(args.compilation_cache) or ""
   running: list[tuple[subprocess.Popen, int, str]] = []
   failed = []
   queue = list(todo)
@@ -122,7 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     while queue and free_gpus:
       point, _, workdir = queue.pop(0)
       gpu = free_gpus.pop(0)
-      cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress"]
+      cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress",
+             f"--compilation_cache={cache}"]
       if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
         cmd.append(f"--resume={workdir}")
       else:

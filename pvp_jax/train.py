@@ -32,6 +32,9 @@ from pvp_jax.logger import Progress, RunLogger, git_commit, to_scalars
 from pvp_jax.policy import POLICY_FILE, save_policy
 
 CONFIG_FILE = "config.json"
+# JAX's persistent compilation cache: a rerun, resume or sweep point with the same
+# shapes loads its compiled training step from disk instead of compiling it again.
+DEFAULT_COMPILATION_CACHE = "~/.cache/pvp_jax/jax"
 RUN_INFO_FILE = "run_info.json"
 DONE_FILE = "DONE"
 
@@ -167,6 +170,26 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   return last
 
 
+def compilation_cache_folder(path: str | None) -> str | None:
+  """The folder of JAX's persistent compilation cache for a `--compilation_cache` value:
+  "" turns it off (None); None means JAX_COMPILATION_CACHE_DIR when that is set, else
+  DEFAULT_COMPILATION_CACHE."""
+  if path is None:
+    path = jax.config.jax_compilation_cache_dir or DEFAULT_COMPILATION_CACHE
+  return str(pathlib.Path(path).expanduser()) if path else None
+
+
+def use_compilation_cache(path: str | None) -> None:
+  """Applies `compilation_cache_folder(path)` to this process. Call it before the first
+  compile: JAX opens the cache once."""
+  folder = compilation_cache_folder(path)
+  if folder is None:
+    jax.config.update("jax_enable_compilation_cache", False)
+    return
+  pathlib.Path(folder).mkdir(parents=True, exist_ok=True)
+  jax.config.update("jax_compilation_cache_dir", folder)
+
+
 def main(argv: Sequence[str]) -> None:
   from absl import app, flags, logging  # noqa: PLC0415
 
@@ -174,6 +197,7 @@ def main(argv: Sequence[str]) -> None:
   logging.set_verbosity(logging.WARNING)  # orbax logs every save at INFO
   flags_ = flags.FLAGS
   config = flags_.config
+  use_compilation_cache(flags_.compilation_cache)
   if flags_.resume:
     workdir = pathlib.Path(flags_.resume)
     if config is None:
@@ -200,6 +224,9 @@ def _define_flags():
   flags.DEFINE_string("workdir", None, "run folder (default runs/<task>_<method>_<time>)")
   flags.DEFINE_string("resume", None, "continue the run in this folder from its last checkpoint")
   flags.DEFINE_bool("no_progress", False, "no progress bar")
+  flags.DEFINE_string("compilation_cache", None,
+                      "folder of JAX's persistent compilation cache; empty turns it off "
+                      f"(default: $JAX_COMPILATION_CACHE_DIR, else {DEFAULT_COMPILATION_CACHE})")
 
 
 def _config_arguments(argv: Sequence[str]) -> tuple[str | None, list[str]]:

@@ -97,9 +97,11 @@ def test_cli_overrides_and_errors(tmp_path):
   cmd = [sys.executable, "-m", "pvp_jax.train", f"--config={POINTMASS}",
          f"--workdir={tmp_path / 'cli'}", "--no_progress", "--config.num_iterations=2",
          "--config.log.every=1", "--config.checkpoint.every=1", "--config.num_envs=8",
-         "--config.num_steps=8", "--config.srl.method=simsiam"]
+         "--config.num_steps=8", f"--compilation_cache={tmp_path / 'cache'}",
+         "--config.srl.method=simsiam"]
   out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
   assert out.returncode == 0, out.stderr[-3000:]
+  assert any((tmp_path / "cache").iterdir()), "no compiled program was cached"
   saved = json.loads((tmp_path / "cli" / "config.json").read_text())
   assert saved["srl"]["method"] == "simsiam" and saved["srl"]["coef"] == 0.5
   assert len(read_metrics(tmp_path / "cli")) == 2
@@ -115,7 +117,8 @@ def test_cli_overrides_and_errors(tmp_path):
 
 def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   args = ["--config", POINTMASS, "--workdir", str(tmp_path), "--seeds", "2",
-          "--grid", "srl.coef=0.1,0.5", "--set", "srl.method=pvp", "--set", "num_iterations=2"]
+          "--compilation_cache", "", "--grid", "srl.coef=0.1,0.5",
+          "--set", "srl.method=pvp", "--set", "num_iterations=2"]
   args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
   assert sweep.main(args) == 0
   points = sorted(p.name for p in tmp_path.iterdir())
@@ -153,10 +156,13 @@ def test_smoke_run_on_oli_velocity(tmp_path):
 
 
 def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
-  args = ["--config", POINTMASS, "--workdir", str(tmp_path), "--jobs", "2",
-          "--grid", "srl.interval=1,2", "--set", "srl.method=vae", "--set", "num_iterations=2"]
+  cache = tmp_path / "cache"
+  args = ["--config", POINTMASS, "--workdir", str(tmp_path / "sweep"), "--jobs", "2",
+          "--compilation_cache", str(cache), "--grid", "srl.interval=1,2",
+          "--set", "srl.method=vae", "--set", "num_iterations=2"]
   args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
   assert sweep.main(args) == 0
   for point in ("srl.interval=1", "srl.interval=2"):
-    assert train.is_finished(tmp_path / point)
-    assert len(read_metrics(tmp_path / point)) == 2
+    assert train.is_finished(tmp_path / "sweep" / point)
+    assert len(read_metrics(tmp_path / "sweep" / point)) == 2
+  assert any(cache.iterdir()), "the points' processes did not use --compilation_cache"
