@@ -17,6 +17,7 @@
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh flags_ab  # Oli: physics
 #     before/after, then XLA_LEVER (process-wide XLA flags) against the default
 #   OUT=results bash scripts/bench_gpu.sh align_ab  # Oli: learner with / without padded GEMMs
+#   OUT=results bash scripts/bench_gpu.sh spr_profile  # SPR: noise cost, update-only traces
 #   OUT=results bash scripts/bench_gpu.sh g1_levers  # G1 8192 physics levers
 #   OUT=results bash scripts/bench_gpu.sh g1_policy  # G1 PvP policy (G1_CAPS; RESUME=1 continues)
 #   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .dev_site, .dev_warp_a
@@ -146,6 +147,16 @@ case "${1:-levers}" in
     bench oli_update_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
       --skip env,rollout,physics,train --variant "bf16 network.compute_dtype=bfloat16" \
       --variant "mb8 ppo.num_minibatches=8"
+    ;;
+  spr_profile)  # where SPR's learner time goes: the augmentation noise per PRNG and dtype
+    # (scripts/bench_rng.py), then Oli update-only rows of PPO and PPO + SPR, float32 and
+    # bf16 networks, with trace summaries
+    echo "=== rng ($(date +%T))"
+    timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
+      | tee -a "$out/bench.log"
+    bench spr_update ${SPR_S:-330} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
+      --skip env,rollout,physics,train --profile /tmp/traces --variant f32 \
+      --variant "bf16 network.compute_dtype=bfloat16"
     ;;
   learner_ab)  # the learner before and after a change, in one call: update-only rows of
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
