@@ -26,7 +26,6 @@ CPU_FALLBACK_NUM_ITERATIONS = 50
 ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
 AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
-AUGMENT_PRNGS = ("threefry", "rbg")
 LR_SCHEDULES = ("adaptive", "fixed")
 COMPUTE_DTYPES = ("float32", "bfloat16")
 
@@ -93,7 +92,6 @@ def default_config() -> ml_collections.ConfigDict:
   c.srl.augment.noise_std = 1.0
   c.srl.augment.scale_low = 0.6
   c.srl.augment.scale_high = 1.2
-  c.srl.augment.prng = "threefry"  # or "rbg": see srl/augmentations.py
   c.srl.pvp = ml_collections.ConfigDict()
   c.srl.pvp.privileged_terms = ("base_lin_vel",)
   c.srl.pvp.next_step_privileged = False  # reference-code pairing o_t with priv_{t+1}
@@ -253,7 +251,6 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   _float(c, s + "augment.noise_std", low=0.0, what="a number >= 0")
   _float(c, s + "augment.scale_low", low=0.0, what="a number >= 0")
   _float(c, s + "augment.scale_high", low=0.0, what="a number >= 0")
-  _choice(c, s + "augment.prng", AUGMENT_PRNGS)
   if c.srl.augment.scale_low > c.srl.augment.scale_high:
     _fail("srl.augment.scale_low", c.srl.augment.scale_low,
           f"a number <= srl.augment.scale_high ({c.srl.augment.scale_high})")

@@ -150,15 +150,13 @@ case "${1:-levers}" in
     ;;
   spr_profile)  # where SPR's learner time goes: the augmentation noise per PRNG and dtype
     # (scripts/bench_rng.py), then Oli update-only rows of PPO and PPO + SPR, float32 and
-    # bf16 networks, each with the Threefry and the rbg PRNG, with trace summaries (PPO's
-    # program is the same under both PRNGs: its second row loads from the compile cache)
+    # bf16 networks, with trace summaries
     echo "=== rng ($(date +%T))"
     timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
       | tee -a "$out/bench.log"
     bench spr_update ${SPR_S:-330} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
       --skip env,rollout,physics,train --profile /tmp/traces --variant f32 \
-      --variant "f32_rbg srl.augment.prng=rbg" --variant "bf16 network.compute_dtype=bfloat16" \
-      --variant "bf16_rbg network.compute_dtype=bfloat16 srl.augment.prng=rbg"
+      --variant "bf16 network.compute_dtype=bfloat16"
     ;;
   learner_ab)  # the learner before and after a change, in one call: update-only rows of
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
@@ -283,6 +281,6 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
+       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
        "precision_learning | warp_stage | warp)"; exit 2 ;;
 esac

@@ -12,7 +12,7 @@ import optax
 import pytest
 
 from pvp_jax import ppo, training
-from pvp_jax.config import default_config, tiny_config, validate
+from pvp_jax.config import tiny_config
 from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
@@ -346,30 +346,6 @@ def test_augmentations():
   noisy = aug.gaussian_noise(1.0)(jax.random.PRNGKey(2), x)
   assert abs(float((noisy - x).std()) - 1.0) < 0.02
   assert aug.identity()(None, x) is x
-
-
-def test_augmentations_draw_the_same_distributions_from_the_rbg_prng():
-  """srl.augment.prng='rbg': other bits, the same distributions, a fresh draw per key
-  (also per key of a vmapped batch, as with vmapped seeds); unknown names fail."""
-  cfg = default_config().srl.augment
-  cfg.prng = "rbg"
-  x = jnp.ones((2000, 10))
-  noise = aug.make_augmentation("gaussian_noise", cfg)
-  noisy = noise(jax.random.PRNGKey(2), x) - x
-  assert abs(float(noisy.std()) - 1.0) < 0.02 and abs(float(noisy.mean())) < 0.02
-  threefry = aug.gaussian_noise(1.0)(jax.random.PRNGKey(2), x) - x
-  assert not np.allclose(noisy, threefry)
-  pair = jax.vmap(lambda k: noise(k, x))(jax.random.split(jax.random.PRNGKey(3), 2))
-  assert not np.allclose(pair[0], pair[1])
-  masked = aug.make_augmentation("random_masking", cfg)(jax.random.PRNGKey(0), x)
-  assert abs(float(jnp.mean(masked == 0)) - 0.1) < 0.01
-  cfg.prng = "philox"
-  with pytest.raises(ValueError, match="srl.augment.prng.*'philox'.*threefry"):
-    aug.make_augmentation("gaussian_noise", cfg)
-  c = tiny_config("spr")
-  c.srl.augment.prng = "philox"
-  with pytest.raises(ValueError, match="srl.augment.prng"):
-    validate(c)
 
 
 @pytest.mark.parametrize("align,dtype,tol", [(1, "float32", 1e-5), (8, "float32", 1e-5),
