@@ -149,14 +149,15 @@ case "${1:-levers}" in
       --variant "mb8 ppo.num_minibatches=8"
     ;;
   spr_profile)  # where SPR's learner time goes: the augmentation noise per PRNG and dtype
-    # (scripts/bench_rng.py), then Oli update-only rows of PPO and PPO + SPR, float32 and
-    # bf16 networks, with trace summaries
+    # (scripts/bench_rng.py), then Oli update-only rows of PPO and PPO + SPR, bf16 then
+    # float32 networks, with trace summaries (about 100 s a row on the H200 of 2026-12-20,
+    # SPR's compile 85 s; float32's ran that day, so bf16 comes first)
     echo "=== rng ($(date +%T))"
     timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
       | tee -a "$out/bench.log"
-    bench spr_update ${SPR_S:-330} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
-      --skip env,rollout,physics,train --profile /tmp/traces --variant f32 \
-      --variant "bf16 network.compute_dtype=bfloat16"
+    bench spr_update ${SPR_S:-400} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
+      --skip env,rollout,physics,train --profile /tmp/traces \
+      --variant "bf16 network.compute_dtype=bfloat16" --variant f32
     ;;
   learner_ab)  # the learner before and after a change, in one call: update-only rows of
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
