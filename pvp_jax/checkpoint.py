@@ -77,8 +77,8 @@ class Checkpointer:
         state=ocp.args.StandardSave(_payload(state)), meta=ocp.args.JsonSave(meta)), force=True)
     self._manager.wait_until_finished()
 
-  def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
-    """Restores the state at `step` (default: latest) into the structure of `like`."""
+  def metadata(self, step: int | None = None) -> tuple[int, dict[str, Any]]:
+    """(step, the metadata saved with it) for `step` (default: latest), without the state."""
     step = self.latest_step() if step is None else step
     if step is None:
       raise CheckpointError(f"no checkpoint found in {self.directory}")
@@ -86,11 +86,15 @@ class Checkpointer:
       raise CheckpointError(f"no checkpoint for step {step} in {self.directory}; "
                             f"available: {sorted(self._manager.all_steps())}")
     try:
-      meta = self._manager.restore(step, args=ocp.args.Composite(
+      return step, self._manager.restore(step, args=ocp.args.Composite(
           meta=ocp.args.JsonRestore()))["meta"]
     except Exception as e:  # noqa: BLE001 - orbax raises many types for broken files
       raise CheckpointError(f"checkpoint {self.directory / str(step)} is unreadable "
                             f"(truncated or corrupted): {type(e).__name__}: {e}") from e
+
+  def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
+    """Restores the state at `step` (default: latest) into the structure of `like`."""
+    step, meta = self.metadata(step)
     mismatch = manifest_mismatch(meta.get("manifest", []), leaf_manifest(like))
     if mismatch:
       raise CheckpointError(f"checkpoint {self.directory / str(step)} does not fit the "

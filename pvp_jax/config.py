@@ -130,6 +130,9 @@ def default_config() -> ml_collections.ConfigDict:
   c.checkpoint = ml_collections.ConfigDict()
   c.checkpoint.every = 100      # iterations; a multiple of log.every
   c.checkpoint.keep = 3
+  # False: checkpoints hold the learner only (G1, 8192 envs: about 10 MB instead of
+  # 0.7 GB of env states), and a resume starts every env at a new episode
+  c.checkpoint.env_state = True
   c.smoke = False               # shrink to a seconds-long CPU run (tests, CI, notebooks)
   c.cpu_fallback = True         # without a GPU, reduce envs/iterations (with a notice)
   return c
@@ -311,6 +314,7 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
             f"a multiple of log.every ({c.log.every}): checkpoints are written between "
             "host calls")
     _int(c, "checkpoint.keep", low=1)
+    _bool(c, "checkpoint.env_state")
     _bool(c, "smoke")
     _bool(c, "cpu_fallback")
   return config

@@ -122,7 +122,12 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
   start = 0
   if resume:
-    state, meta = checkpointer.restore(state)
+    if checkpointer.metadata()[1].get("env_state", True):
+      state, meta = checkpointer.restore(state)
+    else:
+      state, meta = checkpointer.restore(state.replace(env_state=None))
+      state = trainer.with_new_episodes(state, jax.random.fold_in(
+          jax.random.PRNGKey(int(config.seed)), int(meta["iteration"])))
     start = int(meta["iteration"])
     print(f"[pvp_jax] resumed {workdir} at iteration {start}")
   (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
@@ -157,8 +162,10 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
           logger.log(iteration + i, scalars, seed=seed)
       iteration += n
       if iteration % int(config.checkpoint.every) == 0 or iteration == total:
-        checkpointer.save(iteration, state, {"iteration": iteration,
-                                             "config": json.loads(config.to_json_best_effort())})
+        keep_envs = bool(config.checkpoint.env_state)
+        checkpointer.save(iteration, state if keep_envs else state.replace(env_state=None),
+                          {"iteration": iteration, "env_state": keep_envs,
+                           "config": json.loads(config.to_json_best_effort())})
         save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
   finally:
     bar.close()

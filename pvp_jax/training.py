@@ -187,12 +187,20 @@ class Trainer:
       rng = jax.random.PRNGKey(int(self.config.seed))
     seed_keys = jax.random.split(rng, self.num_seeds)
     learner = jax.jit(jax.vmap(self._init_learner))(seed_keys)
-    env_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 7), self.num_envs))(
-        seed_keys).reshape(self.num_seeds * self.num_envs, -1)
-    env_state = jax.jit(self.wrapped_env.reset)(env_keys)
-    state = TrainState(learner=learner, env_state=env_state,
+    state = TrainState(learner=learner, env_state=self._reset_envs(seed_keys),
                        iteration=jnp.zeros((), jnp.int32))
     return jax.device_put(state, self._state_shardings(state))
+
+  def with_new_episodes(self, state: TrainState, rng: jax.Array) -> TrainState:
+    """`state` (its env_state may be None) with every env at the start of a new episode,
+    seed i's from split(rng)[i]: resuming from a checkpoint without env states."""
+    state = state.replace(env_state=self._reset_envs(jax.random.split(rng, self.num_seeds)))
+    return jax.device_put(state, self._state_shardings(state))
+
+  def _reset_envs(self, seed_keys: jax.Array) -> EnvState:
+    env_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 7), self.num_envs))(
+        seed_keys).reshape(self.num_seeds * self.num_envs, -1)
+    return jax.jit(self.wrapped_env.reset)(env_keys)
 
   def _init_learner(self, rng) -> LearnerState:
     k_net, k_srl, k_student, k_rng = jax.random.split(rng, 4)

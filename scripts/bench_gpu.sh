@@ -220,17 +220,24 @@ case "${1:-levers}" in
     # the peer's solver caps, 3 / 5 iterations). G1_POSTURE=1: the deviation penalty on
     # POSTURE's joints only; G1_GAIT=1: the feet_phase reward at the peer's weight 1;
     # G1_SEEDS seeds vmapped, N_G1 envs each (the policy exported is seed 0's). Its
-    # policy, configs and metrics come back in $OUT/g1_pvp/ (the checkpoints hold 8192
-    # env states, too large to come back).
-    # RESUME=1 continues the run of an earlier call on the same warm machine.
+    # policy, configs and metrics come back in $OUT/g1_pvp/, and the whole run folder as
+    # $OUT/g1_pvp/run.tgz: its checkpoints hold the learner only (checkpoint.env_state
+    # False; with 8192 env states they would be 0.7 GB).
+    # RESUME=1 continues the run of an earlier call on the same warm machine, or, on a
+    # fresh one, the run.tgz of an earlier call carried as .g1run/run.tgz (git-ignored:
+    # `mkdir -p .g1run && cp RESULTS/g1_pvp/run.tgz .g1run/`, carry [".g1run"]).
     run=/tmp/g1_pvp
+    if [ "${RESUME:-0}" = 1 ] && [ ! -e $run/config.json ] && [ -e .g1run/run.tgz ]; then
+      tar xzf .g1run/run.tgz -C /tmp && echo "unpacked the carried run into $run"
+    fi
     train_run $run ${TRAIN_S:-540} --config $G1 --config.srl.method=pvp \
       --config.num_envs=${N_G1:-8192} --config.num_seeds=${G1_SEEDS:-1} \
       --config.log.tensorboard=False --config.log.every=10 \
-      --config.checkpoint.every=20 --config.checkpoint.keep=1 \
+      --config.checkpoint.every=20 --config.checkpoint.keep=1 --config.checkpoint.env_state=False \
       $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} \
       ${G1_POSTURE:+--config.$POSTURE} ${G1_GAIT:+--config.env.overrides.reward.scales.feet_phase=1.0}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
+    tar czf "$out/g1_pvp/run.tgz" -C /tmp g1_pvp && ls -la "$out/g1_pvp/run.tgz"
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
     # GPUs) and with full float32 physics, then, in one process, training rows per SRL

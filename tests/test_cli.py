@@ -7,11 +7,14 @@ import pathlib
 import subprocess
 import sys
 
+import jax
+import numpy as np
 import pytest
 
 from pvp_jax import config as config_lib
 from pvp_jax import plot, sweep, train
-from pvp_jax.checkpoint import CheckpointError
+from pvp_jax.checkpoint import Checkpointer, CheckpointError
+from pvp_jax.training import make_trainer
 from pvp_jax.logger import read_metrics
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -91,6 +94,36 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   other = _tiny(num_iterations=4, **{"network.policy_encoder": (8,)})
   with pytest.raises(CheckpointError, match="does not fit.*policy_encoder"):
     train.run(other, full, resume=True, progress=False)
+
+
+def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
+  """checkpoint.env_state=False: the checkpoint holds the learner and the iteration only;
+  a resume restores them and resets every env to a new episode."""
+  config = _tiny(num_iterations=2, **{"checkpoint.env_state": False})
+  train.run(config, tmp_path, progress=False)
+  checkpointer = Checkpointer(tmp_path)
+  step, meta = checkpointer.metadata()
+  assert step == 2 and meta["env_state"] is False
+  assert meta["manifest"] and not [p for p, _, _ in meta["manifest"] if "env_state" in p]
+  trainer = make_trainer(config)
+  fresh = trainer.init()
+  saved, _ = checkpointer.restore(fresh.replace(env_state=None))
+  checkpointer.close()
+  assert int(saved.iteration) == 2
+  moved = jax.tree.map(lambda a, b: bool(np.any(np.asarray(a) != np.asarray(b))),
+                       saved.learner.params, fresh.learner.params)
+  assert any(jax.tree.leaves(moved)), "the checkpoint holds the trained learner"
+  resumed = trainer.with_new_episodes(saved, jax.random.PRNGKey(1))
+  assert jax.tree.structure(resumed) == jax.tree.structure(fresh)
+  np.testing.assert_array_equal(np.asarray(resumed.env_state.info["steps"]), 0)
+
+  cfg = train.saved_config(tmp_path)
+  cfg.num_iterations = 4
+  train.run(config_lib.resolve(cfg), tmp_path, resume=True, progress=False)
+  records = read_metrics(tmp_path)
+  assert [r["iteration"] for r in records] == [0, 1, 2, 3]
+  assert records[-1]["env_steps"] == 4 * 8 * 8
+  assert train.is_finished(tmp_path)
 
 
 def test_cli_overrides_and_errors(tmp_path):
