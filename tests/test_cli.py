@@ -14,8 +14,8 @@ import pytest
 from pvp_jax import config as config_lib
 from pvp_jax import plot, sweep, train
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
-from pvp_jax.training import make_trainer
 from pvp_jax.logger import read_metrics
+from pvp_jax.training import make_trainer
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 POINTMASS = str(ROOT / "experiments" / "pointmass.py")
