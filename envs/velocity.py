@@ -61,7 +61,7 @@ FRAME_TERMS = ("base_ang_vel", "projected_gravity", "velocity_commands", "joint_
 GAIT_SIZE = 5
 MASS_OFFSETS_SIZE = 4  # base mass offset (kg) + base CoM offset (m, 3)
 FEET_PHASE_MIN_COMMAND = 0.01  # |command| above which a motion is commanded
-METRIC_KPIS = ("kpi/lin_vel_error", "kpi/ang_vel_error")
+METRIC_KPIS = ("kpi/lin_vel_error", "kpi/ang_vel_error", "kpi/base_speed", "kpi/command_speed")
 METRIC_TERMINATIONS = ("termination/fall", "termination/nonfinite")
 
 
@@ -645,6 +645,10 @@ class VelocityEnv(brax_base.Env):
     metrics = {f"reward/{k}": v for k, v in weighted.items()}
     metrics["kpi/lin_vel_error"] = jp.linalg.norm(q["lin_vel"][:2] - command[:2])
     metrics["kpi/ang_vel_error"] = jp.abs(q["ang_vel"][2] - command[2])
+    # planar speeds (body frame): a standing policy has a tracking error near the command
+    # speed and a base speed near 0; a walking one a base speed near the command's
+    metrics["kpi/base_speed"] = jp.linalg.norm(q["lin_vel"][:2])
+    metrics["kpi/command_speed"] = jp.linalg.norm(command[:2])
     metrics["termination/fall"] = (fall & finite).astype(jp.float32)
     metrics["termination/nonfinite"] = (~finite).astype(jp.float32)
     if self._cfg.physics.impl == "warp":

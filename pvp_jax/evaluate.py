@@ -29,6 +29,10 @@ KPIs, per physics (means over all envs and control steps unless said otherwise):
   lin_vel_error          m/s    |v_xy - cmd_xy| of the base, body frame (env metric
                                 kpi/lin_vel_error)
   ang_vel_error          rad/s  |yaw rate - cmd| (kpi/ang_vel_error)
+  base_speed             m/s    |v_xy| of the base, body frame (kpi/base_speed): near 0
+                                for a policy that stands; next to command_speed (the
+                                mean |cmd_xy|, the same on both sides, reported only)
+                                for one that follows its commands
   falls_per_env_minute   1/min  falls (termination/fall; for envs without it,
                                 terminations that are not time-outs) / (envs x minutes)
   mean_episode_length_s  s      steps / episodes, counting every episode that ended in
@@ -77,13 +81,15 @@ PHYSICS = ("mjx", "reference", "both")
 DEFAULT_TOLERANCES = {
     "lin_vel_error": (0.05, 0.15),
     "ang_vel_error": (0.05, 0.15),
+    "base_speed": (0.05, 0.15),
     "falls_per_env_minute": (0.5, 0.25),
     "mean_episode_length_s": (1.0, 0.15),
     "mean_reward_per_step": (1e-3, 0.15),
     "mean_abs_torque": (1.0, 0.15),
     "nonfinite_steps": (0.0, 0.0),
 }
-KPI_UNITS = {"lin_vel_error": "m/s", "ang_vel_error": "rad/s", "falls_per_env_minute": "1/min",
+KPI_UNITS = {"lin_vel_error": "m/s", "ang_vel_error": "rad/s", "base_speed": "m/s",
+             "falls_per_env_minute": "1/min",
              "mean_episode_length_s": "s", "mean_reward_per_step": "", "mean_abs_torque": "N m",
              "nonfinite_steps": "count"}
 DEFAULT_OUT = "evaluation.json"
@@ -368,6 +374,8 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
       "lin_vel_error": mean("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
                             else "kpi/vel_error"),  # PointMass's name of the same error
       "ang_vel_error": mean("kpi/ang_vel_error"),
+      "base_speed": mean("kpi/base_speed"),
+      "command_speed": mean("kpi/command_speed"),  # the same on both sides: not compared
       "falls_per_env_minute": float(falls.sum() / minutes),
       "mean_episode_length_s": float(num_envs * num_steps * ctrl_dt / episodes),
       "mean_reward_per_step": float(np.nanmean(reward)) if np.isfinite(reward).any() else None,
@@ -575,6 +583,9 @@ def format_table(result: dict[str, Any]) -> str:
       row += (f" {_fmt(c['diff'], signed=True):>10} {_fmt(c.get('diff_se')):>9}"
               f" {_fmt(c['rel_diff'], percent=True):>8} {tol:>12}  {c['verdict']}")
     lines.append(row)
+  command_speed = next(iter(result["kpis"].values())).get("command_speed")
+  if command_speed is not None:
+    lines.append(f"command speed, mean |cmd_xy| (the same on each side): {command_speed:.4g} m/s")
   if "verdict" in result:
     lines.append(f"verdict: {result['verdict']}")
   if result.get("unresolved"):

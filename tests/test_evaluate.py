@@ -141,7 +141,7 @@ def test_cli_missing_policy_and_happy_path_in_a_subprocess(pointmass_policy, tmp
   assert ok.returncode == 0, ok.stderr[-3000:]
   assert "mean_reward_per_step" in ok.stdout
   result = json.loads(out.read_text())
-  assert set(result["kpis"]["mjx"]) == set(KPIS)
+  assert set(result["kpis"]["mjx"]) == set(KPIS) | {"command_speed"}  # reported only
   assert result["control_steps"] == 20 and result["num_envs"] == 3
   assert result["kpis"]["mjx"]["lin_vel_error"] > 0  # pointmass's kpi/vel_error
   assert result["kpis"]["mjx"]["nonfinite_steps"] == 0
@@ -185,7 +185,7 @@ def test_oli_json_has_kpis_settings_and_verdicts(oli_run):
   env, result, _ = oli_run
   assert result["policy"]["env_name"] == OLI and result["control_steps"] == 10
   for kind in ("mjx", "reference"):
-    assert set(result["kpis"][kind]) == set(KPIS)
+    assert set(result["kpis"][kind]) == set(KPIS) | {"command_speed"}
     assert result["kpis"][kind]["nonfinite_steps"] == 0
     assert result["physics"][kind]["dt"] == env.mj_model.opt.timestep
   assert result["physics"]["reference"]["engine"].startswith("MuJoCo C")
@@ -282,8 +282,12 @@ def test_kpis_and_verdicts_on_hand_made_records():
              "abs_torque": torque,
              "metrics": {"kpi/lin_vel_error": np.full((4, 2), 0.2),
                          "kpi/ang_vel_error": np.zeros((4, 2)), "termination/fall": done,
-                         "termination/nonfinite": np.zeros((4, 2))}}
+                         "termination/nonfinite": np.zeros((4, 2)),
+                         "kpi/base_speed": np.full((4, 2), 0.1),
+                         "kpi/command_speed": np.full((4, 2), 0.3)}}
   kpis = evaluate.compute_kpis(records, ctrl_dt=0.5)
+  assert kpis["base_speed"] == pytest.approx(0.1)
+  assert kpis["command_speed"] == pytest.approx(0.3)
   assert kpis["falls_per_env_minute"] == pytest.approx(1 / (2 * 4 * 0.5 / 60))
   assert kpis["mean_episode_length_s"] == pytest.approx(4.0 / 3)  # 3 episodes in 4 s
   assert kpis["mean_abs_torque"] == pytest.approx(2.0)

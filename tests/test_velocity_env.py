@@ -445,7 +445,8 @@ def test_reset_and_step_share_structure_one_compile(oli):
   assert oli.step._cache_size() == 1
   keys = set(s1.metrics)
   assert keys == {f"reward/{t}" for t in rewards.REWARD_TERMS} | {
-      "kpi/lin_vel_error", "kpi/ang_vel_error", "termination/fall", "termination/nonfinite"}
+      "kpi/lin_vel_error", "kpi/ang_vel_error", "kpi/base_speed", "kpi/command_speed",
+      "termination/fall", "termination/nonfinite"}
 
 
 # ------------------------------------------------------------------ randomisation
