@@ -152,9 +152,11 @@ case "${1:-levers}" in
     # (scripts/bench_rng.py), then Oli update-only rows of PPO and PPO + SPR, bf16 then
     # float32 networks, with trace summaries (about 100 s a row on the H200 of 2026-12-20,
     # SPR's compile 85 s; float32's ran that day, so bf16 comes first)
-    echo "=== rng ($(date +%T))"
-    timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
-      | tee -a "$out/bench.log"
+    if [ "${SPR_RNG:-1}" = 1 ]; then  # SPR_RNG=0 skips the PRNG step (measured 2026-12-20)
+      echo "=== rng ($(date +%T))"
+      timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
+        | tee -a "$out/bench.log"
+    fi
     bench spr_update ${SPR_S:-400} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
       --skip env,rollout,physics,train --profile /tmp/traces \
       --variant "bf16 network.compute_dtype=bfloat16" --variant f32
