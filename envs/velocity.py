@@ -287,8 +287,8 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
          "True or False")
   _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
   if ph.impl == "warp" and not warp_installed():
-    _fail("physics.impl", ph.impl, "'jax', or 'warp' once warp-lang is installed "
-          "(pip install -e '.[warp]')")
+    _fail("physics.impl", ph.impl, "'jax', or 'warp' once warp-lang, a dependency of "
+          "pvp_jax, loads (pip install -e .; MuJoCo Warp needs mujoco-mjx[warp])")
   for k, low in (("warp_contacts_per_env", 2), ("warp_constraints_per_env", 1)):
     _check(ph[k] is None or (isinstance(ph[k], int) and ph[k] >= low), f"physics.{k}",
            ph[k], f"None (the model's bound) or an integer >= {low}")

@@ -1,4 +1,14 @@
-"""Unitree G1 velocity tracking on flat ground (paper appendix), 50 Hz policy."""
+"""Unitree G1 velocity tracking on flat ground (paper appendix), 50 Hz policy.
+
+    python -m pvp_jax.train --config experiments/g1_velocity.py --config.srl.method=pvp
+
+The recipe that walks (docs/benchmarks.md, 2026-12-20): PPO + PvP on MuJoCo Warp with a
+fall cost, the posture penalty on the joints a gait leaves still, and the gait reward. One
+seed of 8192 envs walked after about 400M env steps (17 min on an H200): 8 of 16
+deterministic envs covered more than 1 m in 10 s, none fell, and the policy passed the
+1 kHz MuJoCo check. The robot-file defaults (the deviation penalty on all 29 joints, no
+fall cost, no gait reward) stood still.
+"""
 
 import envs
 from pvp_jax import config as base
@@ -10,4 +20,16 @@ def get_config():
   # The task's full ConfigDict, so --config.env.overrides.<key>=... is type-checked.
   c.env.overrides = envs.default_config(c.env.name)
   c.env.episode_length = 1000   # 20 s at 50 Hz
+  c.num_envs = 8192             # Playground's G1 batch
+  # MuJoCo Warp: 4.9x MJX-JAX's training throughput for G1 at 8192 envs (H200); one GPU
+  # per run (its contact pool is one array). --config.env.overrides.physics.impl=jax for
+  # MJX-JAX.
+  c.env.overrides.physics.impl = "warp"
+  reward = c.env.overrides.reward
+  reward.scales.termination = -200.0   # a fall costs 4 s of full tracking reward
+  reward.scales.feet_phase = 1.0       # feet lift to the observed gait clock
+  # Isaac Lab's G1 deviation groups: hip roll / yaw, waist, arms; the hip pitch, knee and
+  # ankle joints a gait moves are left free.
+  reward.joint_deviation_joints = ("(left|right)_hip_(roll|yaw)_joint", "waist_.+",
+                                   "(left|right)_(shoulder|elbow|wrist)_.+")
   return c

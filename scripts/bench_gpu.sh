@@ -47,9 +47,9 @@ G1=experiments/g1_velocity.py
 P=env.overrides.physics
 ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the robot files'
 PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
-# Isaac Lab's G1 joint-deviation groups (hip roll / yaw, waist, arms; the sagittal leg
-# joints a gait needs are left free): g1_policy adds them with G1_POSTURE=1
-POSTURE="env.overrides.reward.joint_deviation_joints=('(left|right)_hip_(roll|yaw)_joint','waist_.+','(left|right)_(shoulder|elbow|wrist)_.+')"
+# $G1 trains on MuJoCo Warp, but warp-lang does not fit one call's carry beside .dev_site
+# (warp_stage, then warp, unpack it over two calls): the one-call plans time G1 on MJX-JAX
+G1_JAX="--set $P.impl=jax"
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 warp_rows="--methods pvp --skip env,rollout,update"  # the warp plans' G1 rows
 [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] && warp_rows=$PHYSICS_ONLY
@@ -118,7 +118,7 @@ case "${1:-levers}" in
     ;;
   targets)
     bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
-    bench g1_8192 300 --config $G1 --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
+    bench g1_8192 300 --config $G1 $G1_JAX --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
     ;;
   scaling)  # the issue's env counts in one process: Oli physics-only, rollout-only and
     # training rows (PPO, PPO + PvP) with the peak memory at N_LIST envs
@@ -132,7 +132,7 @@ case "${1:-levers}" in
     # with what is left of PLAN_S seconds (the device call's limit less the wheel install).
     # G1_LEVER ('NAME KEY=VALUE ...') adds a second variant of ours after the default;
     # G1_VARIANT ('NAME KEY=VALUE ...') replaces the default.
-    bench g1_8192 ${G1_S:-250} --config $G1 --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
+    bench g1_8192 ${G1_S:-250} --config $G1 $G1_JAX --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
       --skip env,rollout,physics,update ${G1_LEVER:+--variant default --variant "$G1_LEVER"} \
       ${G1_VARIANT:+--variant "$G1_VARIANT"}
     peer_rest
@@ -178,7 +178,7 @@ case "${1:-levers}" in
     # this tree's Oli training rows: a change to the simulated model, measured in one call.
     # AB_ROBOTS='oli' drops the G1 pair (160 s) for a shorter call.
     for robot in ${AB_ROBOTS:-oli g1}; do
-      case $robot in oli) set -- $OLI ${N_OLI:-4096} ;; *) set -- $G1 ${N_G1:-8192} ;; esac
+      case $robot in oli) set -- $OLI ${N_OLI:-4096} ;; *) set -- "$G1 $G1_JAX" ${N_G1:-8192} ;; esac
       TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$robot 80 --config $1 --num-envs $2 \
         $PHYSICS_ONLY
       bench physics_$robot 80 --config $1 --num-envs $2 $PHYSICS_ONLY
@@ -204,7 +204,7 @@ case "${1:-levers}" in
     ;;
   g1_levers)  # G1 8192 physics-only, one process: the default caps, the peer's caps, then
     # levers on top of the peer's caps (floor pairs only; 2 / 4 iterations), same 10 substeps
-    bench g1_physics_levers 300 --config $G1 --num-envs ${N_G1:-8192} $PHYSICS_ONLY \
+    bench g1_physics_levers 300 --config $G1 $G1_JAX --num-envs ${N_G1:-8192} $PHYSICS_ONLY \
       --variant "default" --variant "peer_caps $PEER_CAPS" \
       --variant "peer_caps_noself $PEER_CAPS $P.self_collisions=False" \
       --variant "it2 $P.iterations=2 $P.ls_iterations=4"
@@ -218,10 +218,10 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
-    # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI at G1_CAPS (default
-    # the peer's solver caps, 3 / 5 iterations). G1_POSTURE=1: the deviation penalty on
-    # POSTURE's joints only; G1_GAIT=1: the feet_phase reward at the peer's weight 1;
-    # G1_SEEDS seeds vmapped, N_G1 envs each (the policy exported is seed 0's). Its
+    # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI on $G1's recipe
+    # (MuJoCo Warp: carry .dev_warp_b after a call that carried .dev_warp_a), G1_CAPS
+    # (KEY=VALUE ...) and TRAIN_ARGS (--config.KEY=VALUE ...) on top, G1_SEEDS seeds
+    # vmapped, N_G1 envs each (the policy exported is seed 0's). Its
     # policy, configs and metrics come back in $OUT/g1_pvp/, and the whole run folder as
     # $OUT/g1_pvp/run.tgz: its checkpoints hold the learner only (checkpoint.env_state
     # False; with 8192 env states they would be 0.7 GB).
@@ -236,8 +236,7 @@ case "${1:-levers}" in
       --config.num_envs=${N_G1:-8192} --config.num_seeds=${G1_SEEDS:-1} \
       --config.log.tensorboard=False --config.log.every=10 \
       --config.checkpoint.every=20 --config.checkpoint.keep=1 --config.checkpoint.env_state=False \
-      $(printf -- '--config.%s ' ${G1_CAPS:-$PEER_CAPS}) ${TRAIN_ARGS:-} \
-      ${G1_POSTURE:+--config.$POSTURE} ${G1_GAIT:+--config.env.overrides.reward.scales.feet_phase=1.0}
+      ${G1_CAPS:+$(printf -- '--config.%s ' $G1_CAPS)} ${TRAIN_ARGS:-}
     mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
     tar czf "$out/g1_pvp/run.tgz" -C /tmp g1_pvp && ls -la "$out/g1_pvp/run.tgz"
     ;;
@@ -270,7 +269,7 @@ case "${1:-levers}" in
     # baseline of `warp`. warp-lang (79 MB packed) is over one call's carry; its part a
     # stays in the tree for the next call. WARP_PHYSICS_ONLY=1 (both calls) keeps only
     # the physics-only rows.
-    bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax"
+    bench g1_jax ${WARP_S:-280} --config $G1 --num-envs ${N_G1:-8192} $warp_rows --variant "jax $P.impl=jax"
     ;;
   warp)  # second call, same machine, carrying .dev_warp_b, .dev_peer and .peer: the G1 rows
     # on MuJoCo Warp (physics.impl=warp), then the peer on Warp (Playground's own default)
@@ -279,7 +278,7 @@ case "${1:-levers}" in
     # warp_stage ran physics-only, to spare device time)
     python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after warp_stage"; exit 3; }
     bench g1_warp ${WARP_S:-250} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "warp $P.impl=warp" ${WARP_BASELINE:+--variant jax}
+      --variant "warp" ${WARP_BASELINE:+--variant "jax $P.impl=jax"}
     if python3 -c "import mujoco_playground" 2>/dev/null; then PEER_IMPL=warp peer_rest
     else echo "no Playground: the peer skipped"; fi
     left=$(plan_left)

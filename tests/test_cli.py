@@ -65,6 +65,27 @@ def test_method_defaults_smoke_and_cpu_fallback():
   assert (gpu.num_envs, gpu.num_iterations) == (4096, 30000)
 
 
+def test_g1_experiment_holds_the_walking_recipe():
+  """The recipe a walking G1 policy was trained with (docs/benchmarks.md, 2026-12-20)."""
+  import envs
+  from envs import velocity
+  from robots import g1
+  g1_config = train.load_config_file(str(ROOT / "experiments" / "g1_velocity.py"))
+  gpu = config_lib.resolve(g1_config, backend="gpu")
+  env = gpu.env.overrides
+  assert (gpu.num_envs, env.physics.impl) == (8192, "warp")
+  assert (env.reward.scales.termination, env.reward.scales.feet_phase) == (-200.0, 1.0)
+  velocity.validate_config(env, g1.SPEC, has_velocity_limits=True)
+  penalised = velocity.joint_pattern_matches(env.reward.joint_deviation_joints,
+                                             g1.SPEC.joint_names).any(axis=0)
+  free = {n for n, p in zip(g1.SPEC.joint_names, penalised) if not p}
+  assert free == {f"{side}_{j}_joint" for side in ("left", "right")
+                  for j in ("hip_pitch", "knee", "ankle_pitch", "ankle_roll")}
+  # The robot-file defaults, which stood still, stay the env's own.
+  default = envs.default_config(gpu.env.name)
+  assert (default.physics.impl, default.reward.scales.feet_phase) == ("jax", 0.0)
+
+
 def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   config = _tiny(num_iterations=4)
   full, part = tmp_path / "full", tmp_path / "part"
