@@ -2,7 +2,7 @@
 
     python -m pvp_jax.train --config experiments/velocity.py --workdir runs/vel \\
         [--config.srl.method=pvp] [--config.num_seeds=3] [--config.smoke=True]
-    python -m pvp_jax.train --resume runs/vel       # continue a killed run
+    python -m pvp_jax.train --resume runs/vel       # continue a stopped or killed run
 
 The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
 The workdir receives `config.json` (the resolved config), `run_info.json` (package
@@ -14,10 +14,13 @@ every checkpoint and at the end.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import pathlib
+import signal
 import sys
+import threading
 import time
 from typing import Any, Sequence
 
@@ -37,6 +40,7 @@ CONFIG_FILE = "config.json"
 DEFAULT_COMPILATION_CACHE = "~/.cache/pvp_jax/jax"
 RUN_INFO_FILE = "run_info.json"
 DONE_FILE = "DONE"
+STOPPED_EXIT_CODE = 128 + signal.SIGTERM  # the CLI's status when SIGTERM stopped a run
 
 
 def load_config_file(path: str | pathlib.Path) -> ml_collections.ConfigDict:
@@ -109,10 +113,33 @@ def _seed_scalars(metrics: dict[str, np.ndarray], seed: int, index: int) -> dict
   return to_scalars({k: v[seed, index] for k, v in metrics.items()})
 
 
+@contextlib.contextmanager
+def _stop_on_sigterm():
+  """A threading.Event that SIGTERM (a scheduler's preemption, `timeout`) sets, so that
+  the loop stops after its current block with a checkpoint instead of dying mid-write.
+  A second SIGTERM meets the previous handler. Off the main thread it is never set."""
+  stop = threading.Event()
+  if threading.current_thread() is not threading.main_thread():
+    yield stop
+    return
+  previous = signal.getsignal(signal.SIGTERM)
+
+  def handle(signum, frame):
+    del frame
+    stop.set()
+    signal.signal(signum, previous)
+  signal.signal(signal.SIGTERM, handle)
+  try:
+    yield stop
+  finally:
+    signal.signal(signal.SIGTERM, previous)
+
+
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
-  seed-mean scalars. With `resume`, continues from the latest checkpoint."""
+  seed-mean scalars. With `resume`, continues from the latest checkpoint. SIGTERM stops
+  it after the current `log.every` block, with a checkpoint and without the DONE file."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
   workdir = pathlib.Path(workdir)
@@ -146,8 +173,20 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   chunk = int(config.log.every)
   last: dict[str, float] = {}
   iteration = start
-  try:
-    while iteration < total:
+  keep_envs = bool(config.checkpoint.env_state)
+
+  def save_checkpoint():
+    checkpointer.save(iteration, state if keep_envs else state.replace(env_state=None),
+                      {"iteration": iteration, "env_state": keep_envs,
+                       "config": json.loads(config.to_json_best_effort())})
+    save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
+
+  with contextlib.ExitStack() as cleanup:
+    cleanup.callback(checkpointer.close)
+    cleanup.callback(logger.close)
+    cleanup.callback(bar.close)
+    stop = cleanup.enter_context(_stop_on_sigterm())
+    while iteration < total and not stop.is_set():
       n = min(chunk, total - iteration)
       state, metrics = trainer.run(state, n, donate=True)
       metrics = jax.device_get(metrics)
@@ -161,16 +200,13 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
           scalars["perf/env_steps_per_s"] = sps
           logger.log(iteration + i, scalars, seed=seed)
       iteration += n
-      if iteration % int(config.checkpoint.every) == 0 or iteration == total:
-        keep_envs = bool(config.checkpoint.env_state)
-        checkpointer.save(iteration, state if keep_envs else state.replace(env_state=None),
-                          {"iteration": iteration, "env_state": keep_envs,
-                           "config": json.loads(config.to_json_best_effort())})
-        save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
-  finally:
-    bar.close()
-    logger.close()
-    checkpointer.close()
+      if (iteration % int(config.checkpoint.every) == 0 or iteration == total
+          or stop.is_set()):
+        save_checkpoint()
+  if stop.is_set() and iteration < total:
+    print(f"[pvp_jax] SIGTERM: stopped at iteration {iteration} with a checkpoint; "
+          f"continue with --resume {workdir}", flush=True)
+    return last
   if iteration == start:  # no iteration ran (e.g. resumed when done): no policy written yet
     save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
   (workdir / DONE_FILE).write_text(f"{iteration}\n")
@@ -211,6 +247,7 @@ def main(argv: Sequence[str]) -> None:
       config = saved_config(workdir)
     config = config_lib.resolve(config)
     run(config, workdir, resume=has_checkpoint(workdir), progress=not flags_.no_progress)
+    _exit_if_stopped(workdir)
     return
   if config is None:
     raise app.UsageError("--config is required (e.g. --config experiments/velocity.py), "
@@ -221,6 +258,13 @@ def main(argv: Sequence[str]) -> None:
     raise app.UsageError(f"workdir {workdir} already holds checkpoints; continue it with "
                          f"--resume {workdir} or choose another --workdir")
   run(config, workdir, progress=not flags_.no_progress)
+  _exit_if_stopped(workdir)
+
+
+def _exit_if_stopped(workdir: str | pathlib.Path) -> None:
+  """A run SIGTERM stopped early exits non-zero, so a scheduler does not take it as done."""
+  if not is_finished(workdir):
+    sys.exit(STOPPED_EXIT_CODE)
 
 
 def _define_flags():

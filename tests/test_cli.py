@@ -4,8 +4,10 @@ import glob
 import json
 import os
 import pathlib
+import signal
 import subprocess
 import sys
+import time
 
 import jax
 import numpy as np
@@ -167,6 +169,37 @@ def test_cli_overrides_and_errors(tmp_path):
   assert typo.returncode == 1 and "Traceback" not in typo.stderr, typo.stderr[-3000:]
   assert "unknown config key 'srl.intervall'; allowed here: [" in typo.stderr
   assert "'interval'" in typo.stderr
+
+
+def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
+  """A scheduler's SIGTERM (or `timeout`) ends a block, checkpoints it, exits 143."""
+  workdir = tmp_path / "run"
+  cmd = [sys.executable, "-m", "pvp_jax.train", f"--config={POINTMASS}",
+         f"--workdir={workdir}", "--no_progress", "--config.num_iterations=100000",
+         "--config.log.every=1", "--config.checkpoint.every=100000",
+         "--config.num_envs=8", "--config.num_steps=8", "--compilation_cache="]
+  proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  metrics = workdir / "metrics.jsonl"
+  deadline = time.monotonic() + 300
+  while not (metrics.exists() and metrics.read_text().count("\n") >= 2):
+    assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
+    time.sleep(0.2)
+  proc.send_signal(signal.SIGTERM)
+  stdout, stderr = proc.communicate(timeout=120)
+  assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
+  checkpointer = Checkpointer(workdir)
+  step, meta = checkpointer.metadata()
+  checkpointer.close()
+  logged = len(read_metrics(workdir))
+  assert step == meta["iteration"] == logged >= 2
+  assert f"SIGTERM: stopped at iteration {step} with a checkpoint" in stdout
+  assert not train.is_finished(workdir) and (workdir / "policy.msgpack").exists()
+
+  cfg = train.saved_config(workdir)
+  cfg.num_iterations = step + 1
+  train.run(config_lib.resolve(cfg), workdir, resume=True, progress=False)
+  assert [r["iteration"] for r in read_metrics(workdir)] == list(range(step + 1))
+  assert train.is_finished(workdir)
 
 
 def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
