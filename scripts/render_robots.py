@@ -1,4 +1,5 @@
-"""Renders each robot model in its `stand` keyframe to docs/<robot>_stand.png, headless.
+"""Renders each robot model in its `stand` keyframe to docs/<robot>_stand.png, headless;
+with --trajectory, a filmstrip of one env of `pvp_jax.evaluate --trajectories` instead.
 
 Offscreen OpenGL: MUJOCO_GL=egl (the default set here) works on CPU-only Linux through
 Mesa's software EGL; set MUJOCO_GL=osmesa where only OSMesa is installed.
@@ -7,6 +8,8 @@ Usage (from the repository root):
   python scripts/render_robots.py                       # every robot, primitive geoms
   python scripts/render_robots.py --robots oli
   python scripts/render_robots.py --mesh-dir oli=/path/to/HU_D04_description/meshes/HU_D04_01
+  python scripts/render_robots.py --robots g1 --trajectory traj.npz --env 14 \
+      --out docs/g1_walk.png          # every 50th control step of env 14's MJX side
 """
 
 from __future__ import annotations
@@ -54,6 +57,14 @@ def render_stand(model: mujoco.MjModel, keyframe: str, root_body: str, width: in
     raise KeyError(f"model has no keyframe {keyframe!r}")
   data = mujoco.MjData(model)
   mujoco.mj_resetDataKeyframe(model, data, key)
+  return render_pose(model, data.qpos, root_body, width, height, meshes_only)
+
+
+def render_pose(model: mujoco.MjModel, qpos: np.ndarray, root_body: str, width: int,
+                height: int, meshes_only: bool = False) -> np.ndarray:
+  """RGB image of the model at `qpos`, camera on the root body."""
+  data = mujoco.MjData(model)
+  data.qpos[:] = qpos
   mujoco.mj_forward(model, data)
   model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
   model.vis.global_.offheight = max(model.vis.global_.offheight, height)
@@ -77,6 +88,43 @@ def render_stand(model: mujoco.MjModel, keyframe: str, root_body: str, width: in
     return renderer.render()
 
 
+def trajectory_qpos(path: pathlib.Path, env: int, side: str, nq: int) -> np.ndarray:
+  """[T, nq] qpos of one env from an evaluator trajectory file, checked against the model."""
+  with np.load(path) as data:
+    key = f"qpos_{side}"
+    if key not in data:
+      raise SystemExit(f"--trajectory {path}: no {key!r}; it holds {sorted(data.files)}")
+    qpos = data[key]
+  if qpos.ndim != 3 or qpos.shape[2] != nq:
+    raise SystemExit(f"--trajectory {path}: {key} has shape {qpos.shape}; allowed: "
+                     f"[steps, envs, {nq}] (this robot's nq)")
+  if not 0 <= env < qpos.shape[1]:
+    raise SystemExit(f"--env {env}: allowed 0..{qpos.shape[1] - 1} ({path})")
+  return qpos[:, env]
+
+
+def render_filmstrip(model: mujoco.MjModel, qpos: np.ndarray, root_body: str, every: int,
+                     width: int, height: int) -> np.ndarray:
+  """Frames of `qpos` every `every` steps, side by side."""
+  frames = [render_pose(model, q, root_body, width, height) for q in qpos[::every]]
+  return np.concatenate(frames, axis=1)
+
+
+def filmstrip_main(args) -> int:
+  if len(args.robots) != 1 or args.out is None or args.frame_steps <= 0:
+    raise SystemExit("--trajectory needs one --robots name, --out PATH and --frame-steps "
+                     f"> 0; got {args.robots}, {args.out}, {args.frame_steps}")
+  robot = importlib.import_module(f"robots.{args.robots[0]}")
+  model = robot.load_model()
+  qpos = trajectory_qpos(args.trajectory, args.env, args.side, model.nq)
+  image = render_filmstrip(model, qpos, robot.SPEC.root_body, args.frame_steps,
+                           args.width, args.height)
+  args.out.parent.mkdir(parents=True, exist_ok=True)
+  plt.imsave(args.out, image)
+  print(f"wrote {args.out} ({len(qpos[::args.frame_steps])} frames of env {args.env})")
+  return 0
+
+
 def main() -> int:
   parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   parser.add_argument("--robots", nargs="+", default=list(ROBOTS), choices=ROBOTS)
@@ -85,9 +133,19 @@ def main() -> int:
   parser.add_argument("--out-dir", type=pathlib.Path, default=REPO_ROOT / "docs")
   parser.add_argument("--width", type=int, default=640)
   parser.add_argument("--height", type=int, default=800)
+  parser.add_argument("--trajectory", type=pathlib.Path, default=None,
+                      help="a `pvp_jax.evaluate --trajectories` file: render a filmstrip")
+  parser.add_argument("--env", type=int, default=0, help="the trajectory's env to render")
+  parser.add_argument("--side", default="mjx", choices=("mjx", "reference"))
+  parser.add_argument("--frame-steps", type=int, default=50,
+                      help="trajectory steps between filmstrip frames (control steps: "
+                      "50 are 1 s of G1's 50 Hz policy, 0.5 s of Oli's 100 Hz one)")
+  parser.add_argument("--out", type=pathlib.Path, default=None, help="filmstrip PNG path")
   args = parser.parse_args()
   if args.width <= 0 or args.height <= 0:
     raise SystemExit(f"--width/--height must be > 0, got {args.width}x{args.height}")
+  if args.trajectory is not None:
+    return filmstrip_main(args)
   mesh_dirs = parse_mesh_dirs(args.mesh_dir)
   args.out_dir.mkdir(parents=True, exist_ok=True)
   failed = []
