@@ -4,7 +4,7 @@
 
 The recipe that walks (docs/benchmarks.md, 2026-12-20): PPO + PvP on MuJoCo Warp with a
 fall cost, the posture penalty on the joints a gait leaves still, and the gait reward. One
-seed of 8192 envs walked after about 400M env steps (17 min on an H200): 8 of 16
+seed of 8192 envs walked after about 400M env steps (22 min on an H200): 8 of 16
 deterministic envs covered more than 1 m in 10 s, none fell, and the policy passed the
 1 kHz MuJoCo check. The robot-file defaults (the deviation penalty on all 29 joints, no
 fall cost, no gait reward) stood still.
