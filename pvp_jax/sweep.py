@@ -7,7 +7,9 @@ one program.
 
 Each point gets its own workdir named after its values; a point whose run finished is
 skipped, an interrupted one resumes from its last checkpoint. With `--jobs N` points run
-N at a time in subprocesses, each on its own GPU (CUDA_VISIBLE_DEVICES).
+N at a time in subprocesses, each on its own GPU (CUDA_VISIBLE_DEVICES). SIGTERM stops
+the running points after their current block with a checkpoint and starts no new one;
+the sweep exits 143, and the same command continues it.
 """
 
 from __future__ import annotations
@@ -117,11 +119,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     for _, config, workdir in todo:
       print(f"[sweep] {workdir.name}")
       train.run(config, workdir, resume=train.has_checkpoint(workdir))
+      if not train.is_finished(workdir):  # SIGTERM stopped the point: the sweep stops too
+        print("[sweep] stopped by SIGTERM; the same command continues the sweep", flush=True)
+        return train.STOPPED_EXIT_CODE
     return 0
 
   cache = train.compilation_cache_folder(args.compilation_cache) or ""
   running: list[tuple[subprocess.Popen, int, str]] = []
-  failed = []
+  failed, stopped = [], []
   queue = list(todo)
   free_gpus = list(range(args.jobs))
   while queue or running:
@@ -138,12 +143,19 @@ def main(argv: Sequence[str] | None = None) -> int:
       print(f"[sweep] {workdir.name} on GPU {gpu}")
       running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))
     proc, gpu, name = running.pop(0)
-    if proc.wait() != 0:
+    code = proc.wait()
+    if code == train.STOPPED_EXIT_CODE:  # SIGTERM: no new points, the running ones end
+      stopped.append(name)
+      queue.clear()
+    elif code != 0:
       failed.append(name)
     free_gpus.append(gpu)
   if failed:
     print(f"[sweep] failed points: {failed}", file=sys.stderr)
     return 1
+  if stopped:
+    print(f"[sweep] stopped by SIGTERM: {stopped}; the same command continues the sweep")
+    return train.STOPPED_EXIT_CODE
   return 0
 
 

@@ -221,6 +221,28 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert "srl.coef=0.1" in summary and "srl.coef=0.5" in summary
 
 
+def test_sigterm_stops_an_in_process_sweep_before_its_next_point(tmp_path):
+  cmd = [sys.executable, "-m", "pvp_jax.sweep", "--config", POINTMASS, "--workdir",
+         str(tmp_path), "--compilation_cache", "", "--grid", "srl.coef=0.1,0.5",
+         "--set", "srl.method=pvp", "--set", "num_iterations=100000",
+         "--set", "checkpoint.every=100000", "--set", "log.every=1"]
+  cmd += [a for k, v in TINY.items() if k not in ("log.every", "checkpoint.every")
+          for a in ("--set", f"{k}={v}")]
+  proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  metrics = tmp_path / "srl.coef=0.1" / "metrics.jsonl"
+  deadline = time.monotonic() + 300
+  while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+    assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
+    time.sleep(0.2)
+  proc.send_signal(signal.SIGTERM)
+  stdout, stderr = proc.communicate(timeout=120)
+  assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
+  assert "the same command continues the sweep" in stdout
+  assert train.has_checkpoint(tmp_path / "srl.coef=0.1")
+  assert not train.is_finished(tmp_path / "srl.coef=0.1")
+  assert not (tmp_path / "srl.coef=0.5").exists()
+
+
 def test_sweep_bad_point_fails_before_any_run(tmp_path, capsys):
   args = ["--config", POINTMASS, "--workdir", str(tmp_path / "sweep"),
           "--grid", "srl.coef=0.1,0.5", "--grid", "ppo.learnig_rate=1e-3"]
