@@ -9,7 +9,7 @@ Usage (from the repository root):
   python scripts/render_robots.py --robots oli
   python scripts/render_robots.py --mesh-dir oli=/path/to/HU_D04_description/meshes/HU_D04_01
   python scripts/render_robots.py --robots g1 --trajectory traj.npz --env 14 \
-      --out docs/g1_walk.png          # every 50th control step of env 14's MJX side
+      --width 200 --height 270 --out docs/g1_walk.png   # every 50th step of env 14's MJX side
 """
 
 from __future__ import annotations
