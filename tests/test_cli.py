@@ -171,6 +171,20 @@ def test_cli_overrides_and_errors(tmp_path):
   assert "'interval'" in typo.stderr
 
 
+def _sigterm_once_logged(cmd, metrics: pathlib.Path, lines: int) -> tuple[str, str]:
+  """Runs `cmd`, sends SIGTERM once `metrics` holds `lines` lines, and asserts the
+  stopped-run exit status; returns (stdout, stderr)."""
+  proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  deadline = time.monotonic() + 300
+  while not (metrics.exists() and metrics.read_text().count("\n") >= lines):
+    assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
+    time.sleep(0.2)
+  proc.send_signal(signal.SIGTERM)
+  stdout, stderr = proc.communicate(timeout=120)
+  assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
+  return stdout, stderr
+
+
 def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
   """A scheduler's SIGTERM (or `timeout`) ends a block, checkpoints it, exits 143."""
   workdir = tmp_path / "run"
@@ -178,15 +192,7 @@ def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
          f"--workdir={workdir}", "--no_progress", "--config.num_iterations=100000",
          "--config.log.every=1", "--config.checkpoint.every=100000",
          "--config.num_envs=8", "--config.num_steps=8", "--compilation_cache="]
-  proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-  metrics = workdir / "metrics.jsonl"
-  deadline = time.monotonic() + 300
-  while not (metrics.exists() and metrics.read_text().count("\n") >= 2):
-    assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
-    time.sleep(0.2)
-  proc.send_signal(signal.SIGTERM)
-  stdout, stderr = proc.communicate(timeout=120)
-  assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
+  stdout, _ = _sigterm_once_logged(cmd, workdir / "metrics.jsonl", lines=2)
   checkpointer = Checkpointer(workdir)
   step, meta = checkpointer.metadata()
   checkpointer.close()
@@ -228,15 +234,7 @@ def test_sigterm_stops_an_in_process_sweep_before_its_next_point(tmp_path):
          "--set", "checkpoint.every=100000", "--set", "log.every=1"]
   cmd += [a for k, v in TINY.items() if k not in ("log.every", "checkpoint.every")
           for a in ("--set", f"{k}={v}")]
-  proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-  metrics = tmp_path / "srl.coef=0.1" / "metrics.jsonl"
-  deadline = time.monotonic() + 300
-  while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
-    assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
-    time.sleep(0.2)
-  proc.send_signal(signal.SIGTERM)
-  stdout, stderr = proc.communicate(timeout=120)
-  assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
+  stdout, _ = _sigterm_once_logged(cmd, tmp_path / "srl.coef=0.1" / "metrics.jsonl", lines=1)
   assert "the same command continues the sweep" in stdout
   assert train.has_checkpoint(tmp_path / "srl.coef=0.1")
   assert not train.is_finished(tmp_path / "srl.coef=0.1")
