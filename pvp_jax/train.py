@@ -135,6 +135,23 @@ def _stop_on_sigterm():
     signal.signal(signal.SIGTERM, previous)
 
 
+def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
+  """(state, iteration) to train from: a fresh state, or with `resume` the latest
+  checkpoint's. A checkpoint without env states resumes with every env at a new episode,
+  drawn from the seed and the iteration so that each resume draws other episodes; the
+  restored leaves take the fresh state's placement."""
+  if not resume:
+    return trainer.init(), 0
+  _, meta = checkpointer.metadata()
+  if meta.get("env_state", True):
+    state, meta = checkpointer.restore(trainer.init())
+  else:
+    fresh = trainer.init(jax.random.fold_in(jax.random.PRNGKey(seed), int(meta["iteration"])))
+    state, meta = checkpointer.restore(fresh.replace(env_state=None))
+    state = state.replace(env_state=fresh.env_state)
+  return state, int(meta["iteration"])
+
+
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
@@ -145,17 +162,9 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   trainer = make_trainer(config)
-  state = trainer.init()
   checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
-  start = 0
+  state, start = start_state(trainer, checkpointer, int(config.seed), resume)
   if resume:
-    if checkpointer.metadata()[1].get("env_state", True):
-      state, meta = checkpointer.restore(state)
-    else:
-      state, meta = checkpointer.restore(state.replace(env_state=None))
-      state = trainer.with_new_episodes(state, jax.random.fold_in(
-          jax.random.PRNGKey(int(config.seed)), int(meta["iteration"])))
-    start = int(meta["iteration"])
     print(f"[pvp_jax] resumed {workdir} at iteration {start}")
   (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
   (workdir / RUN_INFO_FILE).write_text(json.dumps({

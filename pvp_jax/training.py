@@ -191,12 +191,6 @@ class Trainer:
                        iteration=jnp.zeros((), jnp.int32))
     return jax.device_put(state, self._state_shardings(state))
 
-  def with_new_episodes(self, state: TrainState, rng: jax.Array) -> TrainState:
-    """`state` (its env_state may be None) with every env at the start of a new episode,
-    seed i's from split(rng)[i]: resuming from a checkpoint without env states."""
-    state = state.replace(env_state=self._reset_envs(jax.random.split(rng, self.num_seeds)))
-    return jax.device_put(state, self._state_shardings(state))
-
   def _reset_envs(self, seed_keys: jax.Array) -> EnvState:
     env_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 7), self.num_envs))(
         seed_keys).reshape(self.num_seeds * self.num_envs, -1)

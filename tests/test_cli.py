@@ -130,15 +130,17 @@ def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   assert meta["manifest"] and not [p for p, _, _ in meta["manifest"] if "env_state" in p]
   trainer = make_trainer(config)
   fresh = trainer.init()
-  saved, _ = checkpointer.restore(fresh.replace(env_state=None))
+  resumed, start = train.start_state(trainer, checkpointer, int(config.seed), resume=True)
   checkpointer.close()
-  assert int(saved.iteration) == 2
+  assert start == 2 and int(resumed.iteration) == 2
   moved = jax.tree.map(lambda a, b: bool(np.any(np.asarray(a) != np.asarray(b))),
-                       saved.learner.params, fresh.learner.params)
+                       resumed.learner.params, fresh.learner.params)
   assert any(jax.tree.leaves(moved)), "the checkpoint holds the trained learner"
-  resumed = trainer.with_new_episodes(saved, jax.random.PRNGKey(1))
   assert jax.tree.structure(resumed) == jax.tree.structure(fresh)
   np.testing.assert_array_equal(np.asarray(resumed.env_state.info["steps"]), 0)
+  # new episodes, not the fresh run's: the key folds in the iteration
+  assert not np.array_equal(np.asarray(resumed.env_state.obs["state"]),
+                            np.asarray(fresh.env_state.obs["state"]))
 
   cfg = train.saved_config(tmp_path)
   cfg.num_iterations = 4
