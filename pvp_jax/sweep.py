@@ -19,8 +19,10 @@ import ast
 import itertools
 import os
 import pathlib
+import signal
 import subprocess
 import sys
+import time
 from typing import Any, Sequence
 
 from pvp_jax import train
@@ -126,38 +128,48 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   cache = train.compilation_cache_folder(args.compilation_cache) or ""
   running: list[tuple[subprocess.Popen, int, str]] = []
-  failed, stopped = [], []
+  failed = []
   queue = list(todo)
   free_gpus = list(range(args.jobs))
-  while queue or running:
-    while queue and free_gpus:
-      point, _, workdir = queue.pop(0)
-      gpu = free_gpus.pop(0)
-      cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress",
-             f"--compilation_cache={cache}"]
-      if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
-        cmd.append(f"--resume={workdir}")
-      else:
-        cmd += [f"--workdir={workdir}", *_config_flags(args.config, {**common, **point})]
-      env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
-      print(f"[sweep] {workdir.name} on GPU {gpu}")
-      running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))
-    proc, gpu, name = running.pop(0)
-    code = proc.wait()
-    if code == train.STOPPED_EXIT_CODE:  # SIGTERM: no new points, the running ones end
-      stopped.append(name)
-      queue.clear()
-    elif code != 0:
-      failed.append(name)
-    free_gpus.append(gpu)
+  with train.stop_on_sigterm() as sigterm:
+    forwarded = False
+    while queue or running:
+      if sigterm.is_set() and not forwarded:  # the launcher's SIGTERM stops its points too
+        forwarded, queue = True, []
+        for proc, _, _ in running:
+          proc.send_signal(signal.SIGTERM)
+      while queue and free_gpus:
+        point, _, workdir = queue.pop(0)
+        gpu = free_gpus.pop(0)
+        cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress",
+               f"--compilation_cache={cache}"]
+        if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
+          cmd.append(f"--resume={workdir}")
+        else:
+          cmd += [f"--workdir={workdir}", *_config_flags(args.config, {**common, **point})]
+        env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
+        print(f"[sweep] {workdir.name} on GPU {gpu}", flush=True)
+        running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))
+      ended = [entry for entry in running if entry[0].poll() is not None]
+      if not ended:  # a point's GPU goes to the next point as soon as that point ends
+        time.sleep(0.2)
+      for entry in ended:
+        running.remove(entry)
+        proc, gpu, name = entry
+        if proc.returncode in (train.STOPPED_EXIT_CODE, -signal.SIGTERM):
+          queue.clear()  # SIGTERM (before its loop, without a checkpoint): no new points
+        elif proc.returncode != 0:
+          failed.append(name)
+        free_gpus.append(gpu)
   if failed:
     print(f"[sweep] failed points: {failed}", file=sys.stderr)
     return 1
-  if stopped:
-    print(f"[sweep] stopped by SIGTERM: {stopped}; the same command continues the sweep")
+  unfinished = [workdir.name for _, _, workdir in todo if not train.is_finished(workdir)]
+  if unfinished:
+    print(f"[sweep] stopped by SIGTERM, unfinished: {unfinished}; the same command "
+          "continues the sweep", flush=True)
     return train.STOPPED_EXIT_CODE
   return 0
-
 
 if __name__ == "__main__":
   sys.exit(main())

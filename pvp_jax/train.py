@@ -114,21 +114,17 @@ def _seed_scalars(metrics: dict[str, np.ndarray], seed: int, index: int) -> dict
 
 
 @contextlib.contextmanager
-def _stop_on_sigterm():
+def stop_on_sigterm():
   """A threading.Event that SIGTERM (a scheduler's preemption, `timeout`) sets, so that
   the loop stops after its current block with a checkpoint instead of dying mid-write.
-  A second SIGTERM meets the previous handler. Off the main thread it is never set."""
+  Repeated SIGTERMs stop it once (a scheduler may signal every process of a job, and a
+  sweep launcher forwards its own); SIGKILL ends it at once. Off the main thread it is
+  never set."""
   stop = threading.Event()
   if threading.current_thread() is not threading.main_thread():
     yield stop
     return
-  previous = signal.getsignal(signal.SIGTERM)
-
-  def handle(signum, frame):
-    del frame
-    stop.set()
-    signal.signal(signum, previous)
-  signal.signal(signal.SIGTERM, handle)
+  previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
   try:
     yield stop
   finally:
@@ -194,7 +190,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
     cleanup.callback(checkpointer.close)
     cleanup.callback(logger.close)
     cleanup.callback(bar.close)
-    stop = cleanup.enter_context(_stop_on_sigterm())
+    stop = cleanup.enter_context(stop_on_sigterm())
     while iteration < total and not stop.is_set():
       n = min(chunk, total - iteration)
       state, metrics = trainer.run(state, n, donate=True)

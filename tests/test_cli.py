@@ -173,12 +173,12 @@ def test_cli_overrides_and_errors(tmp_path):
   assert "'interval'" in typo.stderr
 
 
-def _sigterm_once_logged(cmd, metrics: pathlib.Path, lines: int) -> tuple[str, str]:
-  """Runs `cmd`, sends SIGTERM once `metrics` holds `lines` lines, and asserts the
-  stopped-run exit status; returns (stdout, stderr)."""
+def _sigterm_once_logged(cmd, metrics: list[pathlib.Path], lines: int) -> tuple[str, str]:
+  """Runs `cmd`, sends SIGTERM to it alone once every file of `metrics` holds `lines`
+  lines, and asserts the stopped-run exit status; returns (stdout, stderr)."""
   proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
   deadline = time.monotonic() + 300
-  while not (metrics.exists() and metrics.read_text().count("\n") >= lines):
+  while not all(m.exists() and m.read_text().count("\n") >= lines for m in metrics):
     assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
     time.sleep(0.2)
   proc.send_signal(signal.SIGTERM)
@@ -194,7 +194,7 @@ def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
          f"--workdir={workdir}", "--no_progress", "--config.num_iterations=100000",
          "--config.log.every=1", "--config.checkpoint.every=100000",
          "--config.num_envs=8", "--config.num_steps=8", "--compilation_cache="]
-  stdout, _ = _sigterm_once_logged(cmd, workdir / "metrics.jsonl", lines=2)
+  stdout, _ = _sigterm_once_logged(cmd, [workdir / "metrics.jsonl"], lines=2)
   checkpointer = Checkpointer(workdir)
   step, meta = checkpointer.metadata()
   checkpointer.close()
@@ -236,7 +236,8 @@ def test_sigterm_stops_an_in_process_sweep_before_its_next_point(tmp_path):
          "--set", "checkpoint.every=100000", "--set", "log.every=1"]
   cmd += [a for k, v in TINY.items() if k not in ("log.every", "checkpoint.every")
           for a in ("--set", f"{k}={v}")]
-  stdout, _ = _sigterm_once_logged(cmd, tmp_path / "srl.coef=0.1" / "metrics.jsonl", lines=1)
+  stdout, _ = _sigterm_once_logged(cmd, [tmp_path / "srl.coef=0.1" / "metrics.jsonl"],
+                                   lines=1)
   assert "the same command continues the sweep" in stdout
   assert train.has_checkpoint(tmp_path / "srl.coef=0.1")
   assert not train.is_finished(tmp_path / "srl.coef=0.1")
@@ -275,3 +276,22 @@ def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
     assert train.is_finished(tmp_path / "sweep" / point)
     assert len(read_metrics(tmp_path / "sweep" / point)) == 2
   assert any(cache.iterdir()), "the points' processes did not use --compilation_cache"
+
+
+def test_sigterm_to_a_jobs_sweep_launcher_stops_its_points(tmp_path):
+  """--jobs 2 over three points: SIGTERM to the launcher alone reaches the running points,
+  which end their block with a checkpoint; the third never starts; the sweep exits 143."""
+  cmd = [sys.executable, "-m", "pvp_jax.sweep", "--config", POINTMASS, "--workdir",
+         str(tmp_path), "--jobs", "2", "--compilation_cache", "",
+         "--grid", "srl.coef=0.1,0.5,1.0", "--set", "srl.method=pvp",
+         "--set", "num_iterations=100000", "--set", "checkpoint.every=100000",
+         "--set", "log.every=1", "--set", "cpu_fallback=False"]  # (it caps iterations)
+  cmd += [a for k, v in TINY.items() if k not in ("log.every", "checkpoint.every")
+          for a in ("--set", f"{k}={v}")]
+  running = [tmp_path / p for p in ("srl.coef=0.1", "srl.coef=0.5")]
+  stdout, _ = _sigterm_once_logged(cmd, [p / "metrics.jsonl" for p in running], lines=1)
+  assert stdout.count("SIGTERM: stopped at iteration") == 2, stdout[-3000:]
+  assert "the same command continues the sweep" in stdout
+  for point in running:
+    assert train.has_checkpoint(point) and not train.is_finished(point)
+  assert not (tmp_path / "srl.coef=1.0").exists()
