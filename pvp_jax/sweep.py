@@ -171,5 +171,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return train.STOPPED_EXIT_CODE
   return 0
 
+
 if __name__ == "__main__":
   sys.exit(main())
