@@ -173,28 +173,32 @@ def test_cli_overrides_and_errors(tmp_path):
   assert "'interval'" in typo.stderr
 
 
-def _sigterm_once_logged(cmd, metrics: list[pathlib.Path], lines: int) -> tuple[str, str]:
-  """Runs `cmd`, sends SIGTERM to it alone once every file of `metrics` holds `lines`
-  lines, and asserts the stopped-run exit status; returns (stdout, stderr)."""
+def _sigterm_once_logged(cmd, metrics: list[pathlib.Path], lines: int,
+                         signals: int = 1) -> tuple[str, str]:
+  """Runs `cmd`, sends SIGTERM `signals` times to it alone once every file of `metrics`
+  holds `lines` lines, and asserts the stopped-run exit status; returns (stdout, stderr)."""
   proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
   deadline = time.monotonic() + 300
   while not all(m.exists() and m.read_text().count("\n") >= lines for m in metrics):
     assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
     time.sleep(0.2)
-  proc.send_signal(signal.SIGTERM)
+  for _ in range(signals):
+    proc.send_signal(signal.SIGTERM)
+    time.sleep(0.1)
   stdout, stderr = proc.communicate(timeout=120)
   assert proc.returncode == train.STOPPED_EXIT_CODE, stderr[-3000:]
   return stdout, stderr
 
 
 def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
-  """A scheduler's SIGTERM (or `timeout`) ends a block, checkpoints it, exits 143."""
+  """A scheduler's SIGTERM (or `timeout`) ends a block, checkpoints it, exits 143; a
+  repeated SIGTERM (a scheduler signalling every process of the job) changes nothing."""
   workdir = tmp_path / "run"
   cmd = [sys.executable, "-m", "pvp_jax.train", f"--config={POINTMASS}",
          f"--workdir={workdir}", "--no_progress", "--config.num_iterations=100000",
          "--config.log.every=1", "--config.checkpoint.every=100000",
          "--config.num_envs=8", "--config.num_steps=8", "--compilation_cache="]
-  stdout, _ = _sigterm_once_logged(cmd, [workdir / "metrics.jsonl"], lines=2)
+  stdout, _ = _sigterm_once_logged(cmd, [workdir / "metrics.jsonl"], lines=2, signals=2)
   checkpointer = Checkpointer(workdir)
   step, meta = checkpointer.metadata()
   checkpointer.close()
