@@ -135,7 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     forwarded = False
     while queue or running:
       if sigterm.is_set() and not forwarded:  # the launcher's SIGTERM stops its points too
-        forwarded, queue = True, []
+        forwarded = True
+        queue.clear()
         for proc, _, _ in running:
           proc.send_signal(signal.SIGTERM)
       while queue and free_gpus:
