@@ -38,6 +38,11 @@
 # (15 MiB parts: a returned file may have 16 MiB; more than 2 parts would not travel back
 # with the wheels). Copy the parts into .jaxcache/ (git-ignored) and carry .jaxcache with
 # the next call. Its entries hold per card kind, JAX version and program.
+# MuJoCo Warp's kernels (47 modules for G1, 62-74 s to build on a fresh H100/H200) live in
+# WARP_CACHE_PATH (default /tmp/warpcache), seeded the same way from
+# .warpcache/warpcache.tgz.* and, with PACK_CACHE=1, returned as $OUT/warpcache.tgz.*
+# (binaries and their .meta only: Warp loads those without building). Its entries hold
+# per GPU architecture (sm_90: H100 and H200) and Warp version.
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
@@ -93,15 +98,24 @@ train_run() {  # run_dir seconds args...: the training CLI with args into run_di
     | grep -v -E "$NOISE" | tail -5
 }
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
-export JAX_COMPILATION_CACHE_DIR=$cache
-mkdir -p "$cache"
+warp_cache=${WARP_CACHE_PATH:-/tmp/warpcache}
+export JAX_COMPILATION_CACHE_DIR=$cache WARP_CACHE_PATH=$warp_cache
+mkdir -p "$cache" "$warp_cache"
 if ls .jaxcache/jaxcache.tgz.* > /dev/null 2>&1; then
   cat .jaxcache/jaxcache.tgz.* | tar xz -C "$cache" && echo "compilation cache seeded"
 fi
+if ls .warpcache/warpcache.tgz.* > /dev/null 2>&1; then
+  cat .warpcache/warpcache.tgz.* | tar xz -C "$warp_cache" && echo "Warp kernel cache seeded"
+fi
+split_parts() {  # name: stdin into $OUT/name.tgz.NN, 15 MiB parts, none over 2 parts
+  split -b 15m -d - "$out/$1.tgz."
+  if [ -e "$out/$1.tgz.02" ]; then echo "$1 over 30 MiB: not returned"; rm -f "$out/$1".tgz.*; fi
+}
 pack_cache() {
-  tar cz -C "$cache" . | split -b 15m -d - "$out/jaxcache.tgz."
-  if [ -e "$out/jaxcache.tgz.02" ]; then
-    echo "compilation cache over 30 MiB: not returned"; rm -f "$out"/jaxcache.tgz.*
+  tar cz -C "$cache" . | split_parts jaxcache
+  if [ -n "$(find "$warp_cache" -name '*.cubin' -o -name '*.ptx' | head -1)" ]; then
+    (cd "$warp_cache" && find . \( -name '*.cubin' -o -name '*.ptx' -o -name '*.meta' \) -print0 \
+      | tar cz --null -T -) | split_parts warpcache
   fi
 }
 [ "${PACK_CACHE:-0}" = 1 ] && trap pack_cache EXIT
