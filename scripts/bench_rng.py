@@ -1,6 +1,8 @@
 """Cost of SPR's augmentation noise on this device: jax.random.normal over one minibatch
 step's SPR inputs (6 x 32,768 rows of Oli's 520-wide encoder input), alone and feeding the
-encoder's first layer, per PRNG implementation. Medians of timed calls after warm-up.
+encoder's first layer, per PRNG implementation: Threefry (JAX's partitionable default, one
+hash per 32-bit word), Threefry's original mode (both words of a hash, what the trainer's
+update uses on one device) and rbg. Medians of timed calls after warm-up.
 
   python scripts/bench_rng.py [--rows 196608] [--dim 520] [--repeats 20]
 """
@@ -28,9 +30,14 @@ def _median_ms(fn, *args, repeats):
 
 
 def _key(rng, impl):
-  if impl == "threefry":
+  if impl.startswith("threefry"):
     return rng
   return jax.random.wrap_key_data(jax.random.bits(rng, (4,), jnp.uint32), impl=impl)
+
+
+def _normal(rng, impl, shape, dtype):
+  with jax.threefry_partitionable(impl != "threefry_original"):
+    return jax.random.normal(_key(rng, impl), shape, dtype)
 
 
 def main():
@@ -47,13 +54,13 @@ def main():
           "rows": args.rows, "dim": args.dim}
   matmul = jax.jit(lambda x, w: jnp.dot(x, w))
   rows["first_layer_only_ms"] = _median_ms(matmul, x, w, repeats=args.repeats)
-  for impl in ("threefry", "rbg"):
+  for impl in ("threefry", "threefry_original", "rbg"):
     for dtype in (jnp.float32, jnp.bfloat16):
       name = f"{impl}_{jnp.dtype(dtype).name}"
-      normal = jax.jit(lambda k, impl=impl, dtype=dtype: jax.random.normal(
-          _key(k, impl), (args.rows, args.dim), dtype))
+      normal = jax.jit(lambda k, impl=impl, dtype=dtype: _normal(
+          k, impl, (args.rows, args.dim), dtype))
       noisy = jax.jit(lambda k, x, w, impl=impl, dtype=dtype: jnp.dot(
-          x + jax.random.normal(_key(k, impl), x.shape, dtype).astype(x.dtype), w))
+          x + _normal(k, impl, x.shape, dtype).astype(x.dtype), w))
       rows[f"normal_{name}_ms"] = _median_ms(normal, rng, repeats=args.repeats)
       rows[f"noise_then_first_layer_{name}_ms"] = _median_ms(noisy, rng, x, w,
                                                              repeats=args.repeats)
