@@ -40,9 +40,9 @@
 # the next call. Its entries hold per card kind, JAX version and program.
 # MuJoCo Warp's kernels (47 modules for G1, 62-74 s to build on a fresh H100/H200) live in
 # WARP_CACHE_PATH (default /tmp/warpcache), seeded the same way from
-# .warpcache/warpcache.tgz.* and, with PACK_CACHE=1, returned as $OUT/warpcache.tgz.*
-# (binaries and their .meta only: Warp loads those without building). Its entries hold
-# per GPU architecture (sm_90: H100 and H200) and Warp version.
+# .warpcache/warpcache.tgz.* and, with PACK_CACHE=1 (or PACK_CACHE=warp alone), returned
+# as $OUT/warpcache.tgz.* (binaries and their .meta only: Warp loads those without
+# building). Its entries hold per GPU architecture (sm_90: H100 and H200) and Warp version.
 set -u
 out=${OUT:-bench_results}
 mkdir -p "$out"
@@ -111,14 +111,15 @@ split_parts() {  # name: stdin into $OUT/name.tgz.NN, 15 MiB parts, none over 2 
   split -b 15m -d - "$out/$1.tgz."
   if [ -e "$out/$1.tgz.02" ]; then echo "$1 over 30 MiB: not returned"; rm -f "$out/$1".tgz.*; fi
 }
-pack_cache() {
-  tar cz -C "$cache" . | split_parts jaxcache
-  if [ -n "$(find "$warp_cache" -name '*.cubin' -o -name '*.ptx' | head -1)" ]; then
+pack_cache() {  # PACK_CACHE=1: both caches, =jax or =warp: that one (a call returns 8 files)
+  [ "$PACK_CACHE" = warp ] || tar cz -C "$cache" . | split_parts jaxcache
+  if [ "$PACK_CACHE" != jax ] && [ -n "$(find "$warp_cache" -name '*.cubin' -o -name '*.ptx' | head -1)" ]; then
     (cd "$warp_cache" && find . \( -name '*.cubin' -o -name '*.ptx' -o -name '*.meta' \) -print0 \
       | tar cz --null -T -) | split_parts warpcache
   fi
 }
-[ "${PACK_CACHE:-0}" = 1 ] && trap pack_cache EXIT
+PACK_CACHE=${PACK_CACHE:-0}
+[ "$PACK_CACHE" != 0 ] && trap pack_cache EXIT
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
