@@ -163,7 +163,7 @@ def test_ppo_and_pvp_learn_pointmass_with_two_seeds():
 
 
 DATA_PARALLEL_SCRIPT = textwrap.dedent("""
-    import os
+    import os, sys
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
     os.environ["JAX_PLATFORMS"] = "cpu"
     import jax, numpy as np
@@ -172,7 +172,7 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
     assert len(jax.devices()) == 2, jax.devices()
     results = []
     for num_devices in (1, 2):
-      cfg = tiny_config("pvp", num_envs=8, num_steps=8, num_seeds=2)
+      cfg = tiny_config(sys.argv[1], num_envs=8, num_steps=8, num_seeds=2)
       cfg.normalize_observations = True
       cfg.ppo.lr_schedule = "fixed"  # the adaptive rule's thresholds could amplify ulps
       cfg.num_devices = num_devices
@@ -190,10 +190,11 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_two_devices_match_one_device():
+@pytest.mark.parametrize("method", ["pvp", "spr"])  # SPR: random draws in the SRL loss
+def test_two_devices_match_one_device(method):
   env = dict(os.environ)
   env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-  result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT], cwd=REPO_ROOT,
+  result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT, method], cwd=REPO_ROOT,
                           env=env, capture_output=True, text=True, timeout=900)
   assert "DATA_PARALLEL_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
 
