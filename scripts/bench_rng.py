@@ -2,7 +2,7 @@
 step's SPR inputs (6 x 32,768 rows of Oli's 520-wide encoder input), alone and feeding the
 encoder's first layer, per PRNG implementation: Threefry (JAX's partitionable default, one
 hash per 32-bit word), Threefry's original mode (both words of a hash, what the trainer's
-update uses on one device) and rbg. Medians of timed calls after warm-up.
+SRL loss uses) and rbg. Medians of timed calls after warm-up.
 
   python scripts/bench_rng.py [--rows 196608] [--dim 520] [--repeats 20]
 """
