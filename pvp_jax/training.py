@@ -512,14 +512,8 @@ class Trainer:
     srl_params = learner.srl.params if use_srl else None
     loss_fn = functools.partial(self._loss, srl_extra=learner.srl.extra if use_srl else None,
                                 batch=batch, srl_batch=srl_batch, rng=k_srl, mask=mask)
-    # The SRL draws (SPR's augmentation noise: 6 x 520 normals per sample, its largest
-    # non-GEMM kernel) use JAX's original Threefry mode, which keeps both 32-bit words of
-    # every hash block: half the hashing of the partitionable default, which spends it to
-    # keep sharded draws local, for meshes larger than one GPU. The values do not depend
-    # on the mesh in either mode (test_two_devices_match_one_device).
-    with jax.threefry_partitionable(False):
-      (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
-          loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
+    (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
+        loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
     grad_norm = optax.tree.norm(grads)  # inf / nan when any gradient is: skip the update
     finite = (jnp.isfinite(total) & jnp.isfinite(grad_norm)
               & jnp.isfinite(optax.tree.norm(srl_grads)))
