@@ -101,12 +101,13 @@ cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 warp_cache=${WARP_CACHE_PATH:-/tmp/warpcache}
 export JAX_COMPILATION_CACHE_DIR=$cache WARP_CACHE_PATH=$warp_cache
 mkdir -p "$cache" "$warp_cache"
-if ls .jaxcache/jaxcache.tgz.* > /dev/null 2>&1; then
-  cat .jaxcache/jaxcache.tgz.* | tar xz -C "$cache" && echo "compilation cache seeded"
-fi
-if ls .warpcache/warpcache.tgz.* > /dev/null 2>&1; then
-  cat .warpcache/warpcache.tgz.* | tar xz -C "$warp_cache" && echo "Warp kernel cache seeded"
-fi
+seed_cache() {  # name dir: unpack the carried .name/name.tgz.* parts into dir, if any
+  if ls ".$1/$1".tgz.* > /dev/null 2>&1; then
+    cat ".$1/$1".tgz.* | tar xz -C "$2" && echo "$1 seeded"
+  fi
+}
+seed_cache jaxcache "$cache"
+seed_cache warpcache "$warp_cache"
 split_parts() {  # name: stdin into $OUT/name.tgz.NN, 15 MiB parts, none over 2 parts
   split -b 15m -d - "$out/$1.tgz."
   if [ -e "$out/$1.tgz.02" ]; then echo "$1 over 30 MiB: not returned"; rm -f "$out/$1".tgz.*; fi
