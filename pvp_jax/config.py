@@ -58,7 +58,7 @@ def default_config() -> ml_collections.ConfigDict:
   c.network.value_encoder = (512, 256, 128)
   c.network.value_head = (128,)
   c.network.init_std = 1.0
-  c.network.compute_dtype = "float32"  # 'bfloat16': matmuls in bf16, params stay f32
+  c.network.compute_dtype = "bfloat16"  # matmuls in bf16, params stay f32; or 'float32'
   c.network.matmul_align = 8     # zero-pad matmul inputs to a multiple of this; 1 = off
 
   c.ppo = ml_collections.ConfigDict()
@@ -391,11 +391,18 @@ def _merge(base: dict, stored: dict) -> dict:
   return out
 
 
+# What a key meant in files written before it existed, where the default has changed
+# since: those runs trained with this value.
+_VALUES_BEFORE_KEY = {"network": {"compute_dtype": "float32"}}
+
+
 def from_json(text: str) -> ml_collections.ConfigDict:
   """The ConfigDict a run saved as config.json or in a policy file (lists back to
-  tuples); keys added to pvp_jax after it was written take their defaults, so older runs
-  resume and older policies load."""
+  tuples); keys added to pvp_jax after it was written take their defaults (or the value
+  they had before the key existed), so older runs resume and older policies load as they
+  trained."""
   defaults = json.loads(default_config().to_json_best_effort())
+  defaults = _merge(defaults, _VALUES_BEFORE_KEY)
   return ml_collections.ConfigDict(_tuples(_merge(defaults, json.loads(text))))
 
 

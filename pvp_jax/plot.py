@@ -35,25 +35,32 @@ def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
 
 
 def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
-  """(x [T], y [S, T]) of `metric` over env steps, seeds stacked; iterations every seed
-  has are kept."""
+  """(x [T], y [S, T]) of `metric` over env steps, seeds stacked; iterations where every
+  seed has a finite value are kept (episode metrics are NaN until an episode ends), so T
+  may be 0."""
   by_seed: dict[int, dict[int, tuple[float, float]]] = {}
   for r in records:
     if metric in r:
-      by_seed.setdefault(int(r.get("seed", 0)), {})[int(r["iteration"])] = (
-          float(r.get(X_KEY, r["iteration"])), float(r[metric]))
+      points = by_seed.setdefault(int(r.get("seed", 0)), {})
+      if np.isfinite(r[metric]):
+        points[int(r["iteration"])] = (float(r.get(X_KEY, r["iteration"])), float(r[metric]))
   if not by_seed:
     raise KeyError(f"metric {metric!r} not found; available: "
                    f"{sorted({k for r in records for k in r})}")
   common = sorted(set.intersection(*(set(d) for d in by_seed.values())))
   x = np.array([by_seed[min(by_seed)][i][0] for i in common])
   y = np.array([[d[i][1] for i in common] for _, d in sorted(by_seed.items())])
-  return x, y
+  return x, y.reshape(len(by_seed), len(common))
 
 
 def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None) -> dict[str, float]:
   """Final value (mean over the last 10% of iterations), area under the curve per env
-  step, and env steps until the seed-mean first reaches `threshold`."""
+  step, and env steps until the seed-mean first reaches `threshold`; NaN without points."""
+  if not len(x):
+    nan = float("nan")
+    out = {"final_mean": nan, "final_std": nan, "auc": nan, "num_seeds": int(y.shape[0]),
+           "env_steps": nan}
+    return out if threshold is None else {**out, "steps_to_threshold": nan}
   tail = max(1, len(x) // 10)
   final = y[:, -tail:].mean(axis=1)
   mean = y.mean(axis=0)

@@ -154,14 +154,14 @@ case "${1:-levers}" in
     peer_rest
     ;;
   learner)  # update-only rows (GAE + epochs on a synthetic rollout; no env program):
-    # per method with a trace summary per row (where the SRL time goes), then bf16
+    # per method with a trace summary per row (where the SRL time goes), then float32
     # networks and twice the minibatches for PPO and PvP (time per minibatch step flat:
     # launch-bound; halved: throughput-bound). On 2026-12-13 (H200) a row took 41-52 s,
     # nearly all of it compile.
     bench oli_update 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,spr \
       --skip env,rollout,physics,train --profile /tmp/traces
     bench oli_update_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
-      --skip env,rollout,physics,train --variant "bf16 network.compute_dtype=bfloat16" \
+      --skip env,rollout,physics,train --variant "f32 network.compute_dtype=float32" \
       --variant "mb8 ppo.num_minibatches=8"
     ;;
   spr_profile)  # where SPR's learner time goes: the augmentation noise per PRNG and dtype
@@ -175,7 +175,7 @@ case "${1:-levers}" in
     fi
     bench spr_update ${SPR_S:-400} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
       --skip env,rollout,physics,train --profile /tmp/traces \
-      --variant "bf16 network.compute_dtype=bfloat16" --variant f32
+      --variant "bf16" --variant "f32 network.compute_dtype=float32"
     ;;
   learner_ab)  # the learner before and after a change, in one call: update-only rows of
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
@@ -264,7 +264,7 @@ case "${1:-levers}" in
       --variant "default" --variant "physics_highest $P.matmul_precision=highest"
     bench oli_train_precision ${PRECISION_S:-450} --config $OLI --num-envs ${N_OLI:-4096} \
       --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,physics,update \
-      --variant "float32" --variant "bf16 network.compute_dtype=bfloat16"
+      --variant "float32 network.compute_dtype=float32" --variant "bf16"
     ;;
   precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + PvP on
     # Oli velocity, one training CLI run per precision with 4 seeds vmapped (N_SEED_ENVS

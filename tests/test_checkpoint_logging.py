@@ -67,6 +67,12 @@ def test_logger_jsonl_tensorboard_and_resume(tmp_path):
 
 def test_plot_curves_and_summary(tmp_path):
   _write_run(tmp_path / "a", seeds=2, slope=1.0)
+  nan_first = [dict(r, **{"episode/return": float("nan")}) if r["iteration"] == 0 else r
+               for r in read_metrics(tmp_path / "a")]
+  x, y = plot.curves(nan_first, "episode/return")  # no episode ended at iteration 0
+  assert y.shape == (2, 9) and np.isfinite(plot.summarize(x, y, None)["auc"])
+  x, y = plot.curves(nan_first[:2], "episode/return")  # no episode ended yet at all
+  assert y.shape == (2, 0) and np.isnan(plot.summarize(x, y, 5.0)["steps_to_threshold"])
   _write_run(tmp_path / "b", seeds=2, slope=2.0)
   x, y = plot.curves(read_metrics(tmp_path / "a"), "episode/return")
   assert y.shape == (2, 10) and x[-1] == 1000.0
@@ -74,6 +80,7 @@ def test_plot_curves_and_summary(tmp_path):
   assert s["final_mean"] == pytest.approx(9.5) and s["final_std"] == pytest.approx(0.5)
   # Seed mean is it + 0.5: first >= 5 at iteration 5, i.e. 600 env steps.
   assert s["steps_to_threshold"] == 600.0
+  assert s["auc"] == pytest.approx(5.0)  # the seed mean is linear from 0.5 to 9.5
   assert plot.main([str(tmp_path), "--terms", "--threshold", "5"]) == 0
   assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
   assert (tmp_path / "plots" / "kpi_lin_vel_error.png").exists()

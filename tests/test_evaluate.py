@@ -262,13 +262,15 @@ def test_a_floor_pairs_only_policy_runs_against_the_nominal_reference(tmp_path):
 
 
 def test_saved_configs_without_newer_keys_take_the_defaults():
-  """Runs and policies written before a key existed still resume / load."""
+  """Runs and policies written before a key existed still resume / load, and as they
+  trained: float32 networks, whose default is bfloat16 now."""
   from pvp_jax import config as config_lib
   saved = json.loads(config_lib.default_config().to_json_best_effort())
   del saved["rollout_unroll"], saved["network"]["compute_dtype"], saved["network"]["matmul_align"]
   saved["num_envs"] = 7
   restored = config_lib.from_json(json.dumps(saved))
   assert restored.rollout_unroll == 1 and restored.network.compute_dtype == "float32"
+  assert config_lib.default_config().network.compute_dtype == "bfloat16"
   assert restored.num_envs == 7 and isinstance(restored.network.policy_encoder, tuple)
 
 

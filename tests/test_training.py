@@ -81,8 +81,8 @@ def test_resume_is_exact(two_iterations):
 
 def test_speed_options_keep_the_numbers(two_iterations):
   """Donating the state, unrolling the rollout scan and zero-padding the matmuls'
-  contracting dimension change speed, not results; bfloat16 matmuls change the policy
-  output by bf16 rounding only."""
+  contracting dimension change speed, not results; the default bfloat16 matmuls differ
+  from float32 by bf16 rounding only."""
   trainer, s0, s2, metrics = two_iterations["none"]
   copy = jax.tree.map(jnp.copy, s0)
   s2_donated, m_donated = trainer.run(copy, 2, donate=True)
@@ -100,12 +100,13 @@ def test_speed_options_keep_the_numbers(two_iterations):
   s2_plain, _ = plain.run(plain.init(), 2)
   for a, b in zip(jax.tree.leaves(s2_plain.learner.params), jax.tree.leaves(s2.learner.params)):
     np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
-  cfg.network.compute_dtype = "bfloat16"
-  bf16 = make_trainer(cfg)
+  assert cfg.network.compute_dtype == "bfloat16"  # the default
+  cfg.network.compute_dtype = "float32"
+  f32 = make_trainer(cfg)
   obs = jax.random.normal(jax.random.PRNGKey(3), (64, trainer.net.actor_dim))
   params = jax.tree.map(lambda x: x[0], s0.learner.params)
-  exact = trainer.net.policy_mean(params, obs)
-  approx = bf16.net.policy_mean(params, obs)
+  exact = f32.net.policy_mean(params, obs)
+  approx = trainer.net.policy_mean(params, obs)
   assert approx.dtype == jnp.float32
   assert 0 < float(jnp.abs(approx - exact).max()) < 0.05 * float(jnp.abs(exact).max()) + 0.02
 
