@@ -386,8 +386,10 @@ def test_encoder_views_reuse_the_first_layer_product(align, dtype, tol):
 def test_pvp_views_and_loss_in_the_trainer(target, next_step):
   """The views pair the privileged part by term name (s_t or s_{t+1}); only that part is
   stored per rollout, the views are the PPO input or SlotViews of it, and the trainer's
-  loss and gradients equal PPO + coef * PvP on the materialised views."""
+  loss and gradients equal PPO + coef * PvP on the materialised views (in float32, to
+  1e-5; the views' bf16 rounding is test_encoder_views_reuse_the_first_layer_product's)."""
   cfg = tiny_config("pvp")
+  cfg.network.compute_dtype = "float32"
   cfg.srl.target_encoder = target
   cfg.srl.pvp.next_step_privileged = next_step
   trainer = make_trainer(cfg)

@@ -176,6 +176,9 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
       cfg = tiny_config(sys.argv[1], num_envs=8, num_steps=8, num_seeds=2)
       cfg.normalize_observations = True
       cfg.ppo.lr_schedule = "fixed"  # the adaptive rule's thresholds could amplify ulps
+      # bf16 rounds each device's weight gradients before their sum, so 1 and 2 devices
+      # would agree to bf16's precision only; the split itself is checked in float32
+      cfg.network.compute_dtype = "float32"
       cfg.num_devices = num_devices
       trainer = make_trainer(cfg)
       state, metrics = trainer.run(trainer.init(), 2)
@@ -294,4 +297,5 @@ def test_aligned_matmuls_pad_inside_the_program_only(two_iterations):
   assert params["policy_encoder"]["params"]["dense_0"]["kernel"].shape[0] == dim
   obs = jnp.zeros((5, dim))
   text = jax.jit(trainer.net.policy_mean).lower(params, obs).as_text()
-  assert f"tensor<5x{dim + (-dim % 8)}xf32>" in text
+  dtype = {"float32": "f32", "bfloat16": "bf16"}[trainer.config.network.compute_dtype]
+  assert f"tensor<5x{dim + (-dim % 8)}x{dtype}>" in text  # padded in the compute dtype
