@@ -50,7 +50,7 @@ def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray
   common = sorted(set.intersection(*(set(d) for d in by_seed.values())))
   x = np.array([by_seed[min(by_seed)][i][0] for i in common])
   y = np.array([[d[i][1] for i in common] for _, d in sorted(by_seed.items())])
-  return x, y.reshape(len(by_seed), len(common))
+  return x, y
 
 
 def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None) -> dict[str, float]:
