@@ -198,8 +198,8 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
 def test_two_devices_match_one_device(method):
   env = dict(os.environ)
   env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-  result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT, method],
-                          cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=900)
+  result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT, method], cwd=REPO_ROOT,
+                          env=env, capture_output=True, text=True, timeout=900)
   assert "DATA_PARALLEL_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
 
 
