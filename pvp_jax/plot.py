@@ -3,7 +3,9 @@
     python -m pvp_jax.plot SWEEP_DIR [--metric episode/return] [--terms] [--threshold X]
 
 SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with the
-long-format `metrics.jsonl` of pvp_jax.logger.
+long-format `metrics.jsonl` of pvp_jax.logger. The summary compares runs over the env
+steps that all of them reached (a run stopped early would otherwise have its final value
+and AUC taken earlier in training than the others'); the plots show every run whole.
 """
 
 from __future__ import annotations
@@ -53,9 +55,13 @@ def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray
   return x, y
 
 
-def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None) -> dict[str, float]:
+def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None,
+              until: float = np.inf) -> dict[str, float]:
   """Final value (mean over the last 10% of iterations), area under the curve per env
-  step, and env steps until the seed-mean first reaches `threshold`; NaN without points."""
+  step, and env steps until the seed-mean first reaches `threshold`, all over the points
+  at most `until` env steps; NaN without points."""
+  keep = x <= until
+  x, y = x[keep], y[:, keep]
   if not len(x):
     nan = float("nan")
     out = {"final_mean": nan, "final_std": nan, "auc": nan, "num_seeds": int(y.shape[0]),
@@ -123,13 +129,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   kpis = sorted({k for records in runs.values() for r in records for k in r
                  if k.startswith(KPI_PREFIX)})
+  main_curves = {name: curves(records, args.metric) for name, records in runs.items()}
+  shared_end = min((float(x[-1]) for x, _ in main_curves.values() if len(x)), default=np.inf)
   rows = []
   for name, records in runs.items():
-    x, y = curves(records, args.metric)
-    row = {"run": name, **summarize(x, y, args.threshold)}
+    x, y = main_curves[name]
+    row = {"run": name, **summarize(x, y, args.threshold, until=shared_end),
+           "run_env_steps": float(x[-1]) if len(x) else float("nan")}
     for kpi in kpis:
       try:
-        row[kpi] = summarize(*curves(records, kpi), None)["final_mean"]
+        row[kpi] = summarize(*curves(records, kpi), None, until=shared_end)["final_mean"]
       except KeyError:
         row[kpi] = float("nan")
     rows.append(row)

@@ -1,5 +1,6 @@
 """Checkpoint manifest checks, JSONL/TensorBoard logging and the plot/summary tool."""
 
+import csv
 import glob
 import os
 
@@ -47,9 +48,9 @@ def test_checkpoint_errors_are_clear(tmp_path):
   np.testing.assert_array_equal(restored["params"]["w"], [0, 1, 2])
 
 
-def _write_run(path, seeds, slope):
+def _write_run(path, seeds, slope, iterations=10):
   logger = RunLogger(path)
-  for it in range(10):
+  for it in range(iterations):
     for seed in range(seeds):
       logger.log(it, {"env_steps": 100.0 * (it + 1), "episode/return": slope * it + seed,
                       "kpi/lin_vel_error": 1.0 / (it + 1), "reward/alive": 0.1}, seed=seed)
@@ -86,3 +87,12 @@ def test_plot_curves_and_summary(tmp_path):
   assert (tmp_path / "plots" / "kpi_lin_vel_error.png").exists()
   rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
   assert rows[0].startswith("run,") and len(rows) == 3
+  # A run stopped at half the steps: every run is summarised over its 500 env steps.
+  _write_run(tmp_path / "c", seeds=2, slope=1.0, iterations=5)
+  assert plot.main([str(tmp_path)]) == 0
+  with open(tmp_path / "plots" / "summary.csv") as f:
+    summary = {row["run"]: row for row in csv.DictReader(f)}
+  assert float(summary["a"]["env_steps"]) == float(summary["c"]["env_steps"]) == 500.0
+  assert float(summary["a"]["run_env_steps"]) == 1000.0
+  assert float(summary["a"]["final_mean"]) == float(summary["c"]["final_mean"]) == 4.5
+  assert float(summary["a"]["auc"]) == pytest.approx(float(summary["c"]["auc"]))
