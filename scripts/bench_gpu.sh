@@ -10,7 +10,7 @@
 #   OUT=results bash scripts/bench_gpu.sh learner  # Oli 4096: the learner alone per method, bf16, minibatches
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: physics TF32 vs f32, training per method f32 vs bf16
-#   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP curves, f32 vs bf16, 4 seeds
+#   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP (PL_METHOD) curves, f32 vs bf16, 4 seeds
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -266,18 +266,19 @@ case "${1:-levers}" in
       --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,physics,update \
       --variant "float32 network.compute_dtype=float32" --variant "bf16"
     ;;
-  precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + PvP on
-    # Oli velocity, one training CLI run per precision with 4 seeds vmapped (N_SEED_ENVS
-    # envs each), TRAIN_S s each; RESUME=1 continues both on the same warm machine. Each
-    # run's per-seed metrics and configs come back in $OUT/<dtype>/ (compare them with
-    # `python -m pvp_jax.plot`).
+  precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + SRL
+    # (PL_METHOD, default pvp) on Oli velocity, one training CLI run per precision with 4
+    # seeds vmapped (N_SEED_ENVS envs each), TRAIN_S s each; RESUME=1 continues both on the
+    # same warm machine. Each run's per-seed metrics and configs come back in
+    # $OUT/<method>_<dtype>/ (compare them with `python -m pvp_jax.plot`).
+    method=${PL_METHOD:-pvp}
     for dtype in float32 bfloat16; do
-      run=/tmp/precision_$dtype
-      train_run $run ${TRAIN_S:-270} --config $OLI --config.srl.method=pvp \
+      run=/tmp/precision_${method}_$dtype
+      train_run $run ${TRAIN_S:-270} --config $OLI --config.srl.method=$method \
         --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
         --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
         --config.checkpoint.every=50 --config.checkpoint.keep=1
-      mkdir -p "$out/$dtype" && cp $run/*.json $run/metrics.jsonl "$out/$dtype/"
+      mkdir -p "$out/${method}_$dtype" && cp $run/*.json $run/metrics.jsonl "$out/${method}_$dtype/"
     done
     ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
