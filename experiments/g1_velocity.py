@@ -3,11 +3,11 @@
     python -m pvp_jax.train --config experiments/g1_velocity.py --config.srl.method=pvp
 
 The recipe that walks (docs/benchmarks.md, 2026-12-20): PPO + PvP on MuJoCo Warp with a
-fall cost, the posture penalty on the joints a gait leaves still, and the gait reward. One
-seed of 8192 envs walked after about 400M env steps (22 min on an H200): 8 of 16
-deterministic envs covered more than 1 m in 10 s, none fell, and the policy passed the
-1 kHz MuJoCo check. The robot-file defaults (the deviation penalty on all 29 joints, no
-fall cost, no gait reward) stood still.
+fall cost, the posture penalty on the joints a gait leaves still, and the gait reward. Two
+of three seeds of 8192 envs walked after about 400M env steps (about 20 min on an H200;
+the third was stopped at 181M): 8 and 7 of 16 deterministic envs covered more than 1 m in
+10 s, none fell, and both policies passed the 1 kHz MuJoCo check. The robot-file defaults
+(the deviation penalty on all 29 joints, no fall cost, no gait reward) stood still.
 """
 
 import envs
