@@ -151,6 +151,24 @@ def _peak_memory_gb() -> float | None:
   return None if peak is None else peak / 2**30
 
 
+def _scan_rate(step: Callable[[Any, jax.Array], Any], carry, ready: Callable[[Any], Any],
+               num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
+  """(env steps/s, compile s) of `steps` env steps `carry = step(carry, key)` in one jitted
+  scan, each timed call going on from the last one's carry."""
+  @jax.jit
+  def run(c, key):
+    return jax.lax.scan(lambda c, k: (step(c, k), None), c, jax.random.split(key, steps))[0]
+
+  box = {"carry": carry, "key": jax.random.PRNGKey(1)}
+
+  def call():
+    box["key"], key = jax.random.split(box["key"])
+    box["carry"] = run(box["carry"], key)
+    jax.block_until_ready(ready(box["carry"]))
+  compile_s, median = _timed(call, repeats)
+  return num_envs * steps / median, compile_s
+
+
 def physics_only(env, num_envs: int, repeats: int, action_std: float | None,
                  steps: int = 20) -> tuple[float, float] | None:
   """(env steps/s, compile s) of the bare MJX physics: the env's `simulate` (n_substeps
@@ -162,22 +180,12 @@ def physics_only(env, num_envs: int, repeats: int, action_std: float | None,
     env = env.for_batch(num_envs)
   reset_state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
   simulate = jax.vmap(env.simulate)
+  shape = (num_envs, env.action_size)
 
-  @jax.jit
-  def run(d, key):
-    def body(d, k):
-      ctrl = env.ctrl_from_action(_actions(k, (num_envs, env.action_size), action_std))
-      return simulate(d.replace(ctrl=ctrl)), None
-    return jax.lax.scan(body, d, jax.random.split(key, steps))[0]
-
-  box = {"d": reset_state.pipeline_state, "key": jax.random.PRNGKey(1)}
-
-  def call():
-    box["key"], key = jax.random.split(box["key"])
-    box["d"] = run(box["d"], key)
-    jax.block_until_ready(box["d"].qpos)
-  compile_s, median = _timed(call, repeats)
-  return num_envs * steps / median, compile_s
+  def step(d, key):
+    return simulate(d.replace(ctrl=env.ctrl_from_action(_actions(key, shape, action_std))))
+  return _scan_rate(step, reset_state.pipeline_state, lambda d: d.qpos, num_envs, steps,
+                    repeats)
 
 
 def env_only(trainer, state, repeats: int, action_std: float | None,
@@ -185,20 +193,8 @@ def env_only(trainer, state, repeats: int, action_std: float | None,
   env = trainer.wrapped_env
   n = trainer.num_seeds * trainer.num_envs
   shape = (n, trainer.env.action_size)
-
-  @jax.jit
-  def run(s, key):
-    body = lambda s, k: (env.step(s, _actions(k, shape, action_std)), None)  # noqa: E731
-    return jax.lax.scan(body, s, jax.random.split(key, steps))[0]
-
-  box = {"s": state.env_state, "key": jax.random.PRNGKey(1)}
-
-  def call():
-    box["key"], key = jax.random.split(box["key"])
-    box["s"] = run(box["s"], key)
-    jax.block_until_ready(box["s"].reward)
-  compile_s, median = _timed(call, repeats)
-  return n * steps / median, compile_s
+  return _scan_rate(lambda s, key: env.step(s, _actions(key, shape, action_std)),
+                    state.env_state, lambda s: s.reward, n, steps, repeats)
 
 
 def rollout_only(trainer, state, repeats: int) -> tuple[float, float]:
