@@ -36,6 +36,10 @@ def default_terrain_config() -> ml_collections.ConfigDict:
       step_width=0.35,         # m
       noise_amplitude=(0.02, 0.07),  # m, easiest and hardest random noise
       max_spawn_level=4,       # spawn on levels 0..max_spawn_level (uniformly)
+      # Isaac Lab's terrain_levels_vel: at each episode's end an env moves up a level when
+      # it walked farther than half a tile, down when it walked less than half its
+      # commanded distance; max_spawn_level bounds the first levels
+      curriculum=False,
       scan_x=(-0.5, 0.5, 11),  # height-scan grid in the base yaw frame: start, stop, n
       scan_y=(-0.3, 0.3, 7),
   ))
@@ -106,6 +110,18 @@ def generate(cfg: ml_collections.ConfigDict) -> Terrain:
       centers[lv, ty] = (x0 + ix * spacing, y0 + iy * spacing)
       center_heights[lv, ty] = heights[iy, ix]
   return Terrain(heights, x0, y0, spacing, centers, center_heights)
+
+
+def next_level(level: jp.ndarray, walked: jp.ndarray, commanded: jp.ndarray,
+               tile_size: float, num_levels: int, random_level: jp.ndarray) -> jp.ndarray:
+  """The terrain level after an episode that walked `walked` m from its spawn point and
+  was commanded `commanded` m (its planar command speeds integrated over the episode).
+  Past the hardest level an env goes to `random_level`, as in Isaac Lab, so that solved
+  envs keep the easier levels in the batch."""
+  up = walked > tile_size / 2
+  down = (walked < 0.5 * commanded) & ~up
+  level = level + up.astype(level.dtype) - down.astype(level.dtype)
+  return jp.where(level >= num_levels, random_level, jp.maximum(level, 0))
 
 
 def floor_geom_name(spec: mujoco.MjSpec) -> str:

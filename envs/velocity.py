@@ -23,6 +23,10 @@ Conventions (documented decisions):
   AutoResetWrapper restores only pipeline_state and obs (not info), so the env resets its
   own info (last actions, command timer, gait phase) there and takes the command from the
   restored observation, i.e. the command the policy saw at reset.
+- Terrain curriculum (`terrain.curriculum`, on for the rough task): info keeps each
+  env's level and type across episodes (AutoResetWrapper leaves info alone), and the
+  first step of an episode moves the restored spawn state onto the tile of the level
+  that the last episode earned.
 - Observation noise is uniform, in physical units, applied before the observation scales,
   to the proprioceptive state only; the privileged state is noise-free but uses the same
   scales, so its proprioceptive part equals the noise-free proprio frame (PvP's o in s).
@@ -63,6 +67,9 @@ MASS_OFFSETS_SIZE = 4  # base mass offset (kg) + base CoM offset (m, 3)
 FEET_PHASE_MIN_COMMAND = 0.01  # |command| above which a motion is commanded
 METRIC_KPIS = ("kpi/lin_vel_error", "kpi/ang_vel_error", "kpi/base_speed", "kpi/command_speed")
 METRIC_TERMINATIONS = ("termination/fall", "termination/nonfinite")
+METRIC_TERRAIN_LEVEL = "curriculum/terrain_level"
+# folded into the step's key for the curriculum's draw: the other draws stay as they are
+CURRICULUM_RNG_STREAM = 0x7E11
 
 
 # ----------------------------------------------------------------------------- config
@@ -135,6 +142,8 @@ def oli_flat_config() -> ml_collections.ConfigDict:
 def oli_rough_config() -> ml_collections.ConfigDict:
   cfg = oli_flat_config()
   cfg.terrain.enabled = True
+  cfg.terrain.curriculum = True
+  cfg.terrain.max_spawn_level = 2   # the first levels; the curriculum takes envs higher
   cfg.privileged.height_samples = True
   return cfg
 
@@ -362,6 +371,8 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   tr = cfg.terrain
   _check(not cfg.privileged.height_samples or tr.enabled, "privileged.height_samples",
          cfg.privileged.height_samples, "False unless terrain.enabled")
+  _check(not tr.curriculum or tr.enabled, "terrain.curriculum", tr.curriculum,
+         "False unless terrain.enabled")
   if tr.enabled:
     bad = [k for k in tr.types if k not in terrain.TERRAIN_TYPES]
     _check(len(tr.types) >= 1 and not bad, "terrain.types", tuple(tr.types),
@@ -490,12 +501,14 @@ class VelocityEnv(brax_base.Env):
     self._resample_steps = int(round(cfg.command.resample_time / cfg.ctrl_dt))
     push = cfg.domain_randomization.push_interval_s
     self._push_steps = (int(round(push[0] / cfg.ctrl_dt)), int(round(push[1] / cfg.ctrl_dt)))
+    self._curriculum = bool(cfg.terrain.enabled and cfg.terrain.curriculum)
     if self._terrain is not None:
       self._heights = jp.asarray(self._terrain.heights, dtype=jp.float32)
       self._scan = jp.asarray(terrain.scan_points(cfg.terrain), dtype=jp.float32)
-      lv = cfg.terrain.max_spawn_level + 1
-      self._spawn_xy = jp.asarray(self._terrain.tile_centers[:lv].reshape(-1, 2), jp.float32)
-      self._spawn_z = jp.asarray(self._terrain.tile_center_heights[:lv].reshape(-1), jp.float32)
+      # [level, type] -> the world xyz of the tile's centre (its flat spawn pad)
+      self._tile_xyz = jp.asarray(np.concatenate(
+          [self._terrain.tile_centers, self._terrain.tile_center_heights[..., None]], -1),
+          jp.float32)
 
   def _make_layouts(self) -> dict[str, ObsLayout]:
     cfg, n = self._cfg, self._nu
@@ -593,15 +606,25 @@ class VelocityEnv(brax_base.Env):
   @property
   def metric_names(self) -> tuple[str, ...]:
     warp = ("physics/buffer_overflow",) if self._cfg.physics.impl == "warp" else ()
+    curriculum = (METRIC_TERRAIN_LEVEL,) if self._curriculum else ()
     return (tuple(f"reward/{t}" for t in rewards.REWARD_TERMS) + METRIC_KPIS
-            + METRIC_TERMINATIONS + warp)
+            + METRIC_TERMINATIONS + warp + curriculum)
 
   def reset(self, rng: jax.Array) -> brax_base.State:
     rng, k_cmd, k_yaw, k_q, k_tile, k_push, k_noise = jax.random.split(rng, 7)
-    data = self._reset_data(k_yaw, k_q, k_tile)
+    tile = None
+    if self._terrain is not None:  # uniform over the spawn levels' tiles
+      num_types = self._tile_xyz.shape[1]
+      flat = jax.random.randint(k_tile, (), 0, (self._cfg.terrain.max_spawn_level + 1)
+                                * num_types)
+      tile = (flat // num_types, flat % num_types)
+    data = self._reset_data(k_yaw, k_q, tile)
     command = self.sample_command(k_cmd)
     info = self._episode_info(rng, command)
     info["push_steps_left"] = self._sample_push_steps(k_push)
+    if self._curriculum:  # an env keeps its terrain type; the curriculum moves its level
+      info.update(terrain_level=tile[0], terrain_type=tile[1], origin_xy=data.qpos[:2],
+                  walked=jp.zeros(()), commanded_distance=jp.zeros(()))
     obs = self._initial_obs(data, command, k_noise)
     metrics = {k: jp.zeros(()) for k in self.metric_names}
     return brax_base.State(data, obs, jp.zeros(()), jp.zeros(()), metrics, info)
@@ -609,7 +632,10 @@ class VelocityEnv(brax_base.Env):
   def step(self, state: brax_base.State, action: jax.Array) -> brax_base.State:
     cfg = self._cfg
     data0 = state.pipeline_state
-    info = self._restart_info_if_first(dict(state.info), state.obs, data0)
+    info = dict(state.info)
+    if self._curriculum:
+      info, data0 = self._advance_terrain_level(info, data0)
+    info = self._restart_info_if_first(info, state.obs, data0)
     rng, k_push, k_cmd, k_noise, k_reset_cmd, k_reset_noise = jax.random.split(info["rng"], 6)
     action = jp.clip(action, -cfg.action_clip, cfg.action_clip)
     data, info["push_steps_left"] = self._maybe_push(data0, info["push_steps_left"], k_push)
@@ -640,6 +666,10 @@ class VelocityEnv(brax_base.Env):
     info["last_last_action"] = info["last_action"]
     info["last_action"] = action
     info["rng"] = rng
+    if self._curriculum:
+      info["walked"] = jp.linalg.norm(data.qpos[:2] - info["origin_xy"])
+      info["commanded_distance"] = (info["commanded_distance"]
+                                    + jp.linalg.norm(command[:2]) * cfg.ctrl_dt)
     obs = self._observe(data, info, state.obs["state"], k_noise)
 
     metrics = {f"reward/{k}": v for k, v in weighted.items()}
@@ -658,6 +688,8 @@ class VelocityEnv(brax_base.Env):
       buffers = flags.ALL & ~(flags.ITERATIONS | flags.LS_ITERATIONS | flags.BADQACC)
       overflow = data._impl.overflow & int(buffers)  # noqa: SLF001
       metrics["physics/buffer_overflow"] = jp.any(overflow != 0).astype(jp.float32)
+    if self._curriculum:
+      metrics[METRIC_TERRAIN_LEVEL] = info["terrain_level"].astype(jp.float32)
 
     # A non-finite state is replaced by the stand pose and a fresh episode, so no NaN
     # ever leaves the env.
@@ -668,7 +700,11 @@ class VelocityEnv(brax_base.Env):
     data = data.where(~finite, self._template)  # MuJoCo Warp's contact pool stays as is
     obs = pick(obs, fresh_obs)
     info.update(pick({k: info[k] for k in fresh}, fresh))
-    metrics = {k: (v if k in ("termination/nonfinite", "physics/buffer_overflow")
+    if self._curriculum:  # the stand pose's episode counts as neither walked nor failed
+      info["walked"], info["commanded_distance"] = pick(
+          (info["walked"], info["commanded_distance"]), (jp.zeros(()), jp.zeros(())))
+    metrics = {k: (v if k in ("termination/nonfinite", "physics/buffer_overflow",
+                              METRIC_TERRAIN_LEVEL)
                    else jp.where(finite, v, 0.0))
                for k, v in metrics.items()}
     reward = jp.where(finite, reward, 0.0)
@@ -697,10 +733,14 @@ class VelocityEnv(brax_base.Env):
                 command_steps_left=jp.asarray(self._resample_steps, jp.int32),
                 gait_phase=jp.zeros(()))
 
+  def _is_first_step(self, data: mjx.Data) -> jax.Array:
+    """At time 0: a fresh, auto-reset or replaced (non-finite) pipeline state."""
+    return data.time < 0.5 * self._cfg.sim_dt
+
   def _restart_info_if_first(self, info, obs, data) -> dict[str, jax.Array]:
-    """At time 0 (a fresh or auto-reset pipeline state) restart the episode's info;
-    the command is the one in the (restored) observation."""
-    first = data.time < 0.5 * self._cfg.sim_dt
+    """At an episode's first step restart its info; the command is the one in the
+    (restored) observation."""
+    first = self._is_first_step(data)
     cmd = (obs["privileged_state"][self._layouts["privileged_state"].slice("velocity_commands")]
            / self._cfg.obs_scales.velocity_commands)
     restarted = self._episode_info(info["rng"], cmd)
@@ -708,16 +748,39 @@ class VelocityEnv(brax_base.Env):
       info[k] = jp.where(first, v, info[k])
     return info
 
-  def _reset_data(self, k_yaw, k_q, k_tile) -> mjx.Data:
+  def _advance_terrain_level(self, info, data) -> tuple[dict[str, jax.Array], mjx.Data]:
+    """At an episode's first step: the env's next terrain level from the episode that
+    just ended (terrain.next_level), and the restored spawn state moved onto that
+    level's tile. The restored state stands on the tile that reset() drew (a replaced
+    non-finite one on the first tile); its offset from the stand pose tells which. The
+    first observation, restored with the state, still scans the old tile: one step of
+    the critic's input per episode."""
+    tr, first = self._cfg.terrain, self._is_first_step(data)
+    key = jax.random.fold_in(info["rng"], CURRICULUM_RNG_STREAM)
+    random_level = jax.random.randint(key, (), 0, tr.num_levels)
+    level = terrain.next_level(info["terrain_level"], info["walked"],
+                               info["commanded_distance"], tr.tile_size, tr.num_levels,
+                               random_level)
+    level = jp.where(first, level, info["terrain_level"])
+    on_tile = data.qpos[:3] - jp.asarray(self._init_qpos[:3], jp.float32)
+    shift = self._tile_xyz[level, info["terrain_type"]] - on_tile
+    qpos = data.qpos.at[:3].add(jp.where(first, shift, 0.0))
+    zero = jp.zeros(())
+    info.update(terrain_level=level,
+                origin_xy=jp.where(first, qpos[:2], info["origin_xy"]),
+                walked=jp.where(first, zero, info["walked"]),
+                commanded_distance=jp.where(first, zero, info["commanded_distance"]))
+    return info, data.replace(qpos=qpos)
+
+  def _reset_data(self, k_yaw, k_q, tile) -> mjx.Data:
     cfg = self._cfg
     qpos = jp.asarray(self._init_qpos, dtype=jp.float32)
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.reset.yaw_range, maxval=cfg.reset.yaw_range)
     qpos = qpos.at[3:7].set(_yaw_quat(yaw))
     noise = jax.random.uniform(k_q, (self._nu,), minval=-1.0, maxval=1.0)
     qpos = qpos.at[self._qpos_idx].add(cfg.reset.joint_pos_noise * noise)
-    if self._terrain is not None:
-      tile = jax.random.randint(k_tile, (), 0, self._spawn_xy.shape[0])
-      qpos = qpos.at[0:2].add(self._spawn_xy[tile]).at[2].add(self._spawn_z[tile])
+    if tile is not None:  # (level, type)
+      qpos = qpos.at[:3].add(self._tile_xyz[tile])
     data = self._template.replace(qpos=qpos, qvel=jp.zeros_like(self._template.qvel),
                                   ctrl=self._default_q, time=jp.zeros(()))
     # Kinematics suffice: the observation at rest needs poses only (gyro and base

@@ -72,6 +72,7 @@ def test_registry_has_the_three_tasks():
      "reward.joint_deviation_joints"),
     (dict(termination=dict(max_tilt=4.0)), "termination.max_tilt"),
     (dict(privileged=dict(height_samples=True)), "privileged.height_samples"),
+    (dict(terrain=dict(curriculum=True)), "terrain.curriculum"),
     (dict(domain_randomization=dict(kp_scale=(0.0, 1.0))), "domain_randomization.kp_scale"),
     (dict(physics=dict(iterations=0)), "physics.iterations"),
     (dict(physics=dict(matmul_precision="fp64")), "physics.matmul_precision"),
@@ -597,6 +598,50 @@ def test_rough_spawns_on_terrain_and_scans_it(batched):
   height = np.asarray(last.pipeline_state.qpos[:, 2])
   base_rel = np.asarray(jax.vmap(env._terrain_height)(last.pipeline_state.qpos[:, :2]))
   assert np.all(height - base_rel > 0.8 * env.config.reward.base_height_target)
+
+
+@pytest.mark.parametrize("batched", [ROUGH], indirect=True)
+def test_rough_curriculum_moves_envs_between_levels_at_episode_start(batched):
+  """Env 0 walked past half a tile (up), env 1 less than half its commanded distance
+  (down), env 2 neither, env 3 solved the hardest level (a random one). The first step of
+  the next episode moves each onto its new level's tile; later steps keep the level."""
+  env, step = batched.env, batched.step
+  tr = env.config.terrain
+  top = tr.num_levels - 1
+  s0 = batched.states[0]  # time 0: what AutoResetWrapper restores
+  kind = np.asarray(s0.info["terrain_type"])
+  start = np.array([1, 1, 1, top], np.int32)
+  walked = np.array([tr.tile_size, 0.5, 0.0, tr.tile_size], np.float32)
+  commanded = np.array([0.0, 5.0, 0.0, 0.0], np.float32)
+  info = dict(s0.info, terrain_level=jp.asarray(start), walked=jp.asarray(walked),
+              commanded_distance=jp.asarray(commanded))
+  nxt = step(s0.replace(info=info), jp.zeros((NUM_ENVS, env.action_size)))
+  level = np.asarray(nxt.info["terrain_level"])
+  np.testing.assert_array_equal(level[:3], [2, 0, 1])
+  assert 0 <= level[3] <= top
+  np.testing.assert_array_equal(np.asarray(nxt.metrics[velocity.METRIC_TERRAIN_LEVEL]), level)
+  centers = env._terrain.tile_centers[level, kind]
+  xy = np.asarray(nxt.pipeline_state.qpos[:, :2])
+  np.testing.assert_allclose(xy, centers, atol=0.05)   # one 10 ms step from the pad centre
+  np.testing.assert_allclose(np.asarray(nxt.info["origin_xy"]), centers, atol=1e-5)
+  assert np.all(np.asarray(nxt.info["walked"]) < 0.05)
+  assert np.all(np.asarray(nxt.info["commanded_distance"]) < 0.02)  # one step's worth
+  later = batched.states[-1]
+  info = dict(later.info, walked=jp.full((NUM_ENVS,), 2.0 * tr.tile_size))
+  moved = step(later.replace(info=info), jp.zeros((NUM_ENVS, env.action_size)))
+  np.testing.assert_array_equal(np.asarray(moved.info["terrain_level"]),
+                                np.asarray(later.info["terrain_level"]))
+
+
+def test_terrain_next_level_rule():
+  from envs import terrain
+  level = jp.array([0, 2, 2, 2, 4, 0])
+  walked = jp.array([4.5, 4.5, 1.0, 3.0, 5.0, 0.0])
+  commanded = jp.array([0.0, 20.0, 5.0, 5.0, 0.0, 3.0])
+  got = terrain.next_level(level, walked, commanded, tile_size=8.0, num_levels=5,
+                           random_level=jp.full(6, 3))
+  # up (even when commanded farther), down, stay, past the top -> random, floor at 0
+  np.testing.assert_array_equal(np.asarray(got), [1, 3, 1, 2, 3, 0])
 
 
 # ------------------------------------------------------------------ terrain
