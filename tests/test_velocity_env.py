@@ -627,10 +627,12 @@ def test_rough_curriculum_moves_envs_between_levels_at_episode_start(batched):
   assert np.all(np.asarray(nxt.info["walked"]) < 0.05)
   assert np.all(np.asarray(nxt.info["commanded_distance"]) < 0.02)  # one step's worth
   later = batched.states[-1]
-  info = dict(later.info, walked=jp.full((NUM_ENVS,), 2.0 * tr.tile_size))
+  # float32 given: a weakly typed array would recompile the step (70 s on CPU)
+  info = dict(later.info, walked=jp.full((NUM_ENVS,), 2.0 * tr.tile_size, jp.float32))
   moved = step(later.replace(info=info), jp.zeros((NUM_ENVS, env.action_size)))
   np.testing.assert_array_equal(np.asarray(moved.info["terrain_level"]),
                                 np.asarray(later.info["terrain_level"]))
+  assert step._cache_size() == 1  # both calls reused the fixture's program
 
 
 def test_terrain_next_level_rule():
