@@ -23,6 +23,8 @@
 #   OUT=results bash scripts/bench_gpu.sh warp_stage  # G1 8192 MJX-JAX rows; carry .dev_site, .dev_warp_a
 #   OUT=results bash scripts/bench_gpu.sh warp  # next call, same machine: G1 on MuJoCo Warp, the
 #     peer on Warp; carry .dev_warp_b, .dev_peer, .peer
+#   OUT=results bash scripts/bench_gpu.sh oli_warp  # Oli 4096 on Warp vs MJX-JAX (warp-lang unpacked)
+#   OUT=results bash scripts/bench_gpu.sh oli_policy  # Oli PvP policy on Warp (RESUME=1 continues)
 # Every call first runs `bash scripts/device_site.sh && export PYTHONPATH=/tmp/site:$PWD`
 # with .dev_site carried (scripts/pack_device.sh builds the bundle).
 # experiments/velocity.py runs the fast physics (dt 0.005, 4 / 8 iterations) by default.
@@ -96,6 +98,27 @@ train_run() {  # run_dir seconds args...: the training CLI with args into run_di
   else set -- --workdir "$run" "$@"; fi
   timeout "$limit" python3 -m pvp_jax.train --no_progress "$@" 2>&1 \
     | grep -v -E "$NOISE" | tail -5
+}
+policy_run() {  # name config n_envs n_seeds [KEY=VALUE ...]: TRAIN_S s of the training CLI
+  # with PPO+PvP on config, the overrides and TRAIN_ARGS (--config.KEY=VALUE ...) on top
+  # (the policy exported is seed 0's). Its policy, configs and metrics come back in
+  # $OUT/name/, and the whole run folder as $OUT/name/run.tgz: its checkpoints hold the
+  # learner only (checkpoint.env_state False; 8192 env states would be 0.7 GB).
+  # RESUME=1 continues the run of an earlier call on the same warm machine, or, on a fresh
+  # one, the run.tgz of an earlier call carried as .<robot>run/run.tgz (git-ignored, e.g.
+  # `mkdir -p .g1run && cp RESULTS/g1_pvp/run.tgz .g1run/`, carry [".g1run"]).
+  local name=$1 config=$2 n_envs=$3 n_seeds=$4 run=/tmp/$1 carried=.${1%_pvp}run/run.tgz
+  shift 4
+  if [ "${RESUME:-0}" = 1 ] && [ ! -e $run/config.json ] && [ -e $carried ]; then
+    tar xzf $carried -C /tmp && echo "unpacked the carried run into $run"
+  fi
+  train_run $run ${TRAIN_S:-540} --config $config --config.srl.method=pvp \
+    --config.num_envs=$n_envs --config.num_seeds=$n_seeds \
+    --config.log.tensorboard=False --config.log.every=10 \
+    --config.checkpoint.every=20 --config.checkpoint.keep=1 --config.checkpoint.env_state=False \
+    ${1:+$(printf -- '--config.%s ' "$@")} ${TRAIN_ARGS:-}
+  mkdir -p "$out/$name" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/$name/"
+  tar czf "$out/$name/run.tgz" -C /tmp $name && ls -la "$out/$name/run.tgz"
 }
 cache=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache}
 warp_cache=${WARP_CACHE_PATH:-/tmp/warpcache}
@@ -234,27 +257,17 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
-    # pvp_jax.evaluate --physics both`): TRAIN_S s of the training CLI on $G1's recipe
-    # (MuJoCo Warp: carry .dev_warp_b after a call that carried .dev_warp_a), G1_CAPS
-    # (KEY=VALUE ...) and TRAIN_ARGS (--config.KEY=VALUE ...) on top, G1_SEEDS seeds
-    # vmapped, N_G1 envs each (the policy exported is seed 0's). Its
-    # policy, configs and metrics come back in $OUT/g1_pvp/, and the whole run folder as
-    # $OUT/g1_pvp/run.tgz: its checkpoints hold the learner only (checkpoint.env_state
-    # False; with 8192 env states they would be 0.7 GB).
-    # RESUME=1 continues the run of an earlier call on the same warm machine, or, on a
-    # fresh one, the run.tgz of an earlier call carried as .g1run/run.tgz (git-ignored:
-    # `mkdir -p .g1run && cp RESULTS/g1_pvp/run.tgz .g1run/`, carry [".g1run"]).
-    run=/tmp/g1_pvp
-    if [ "${RESUME:-0}" = 1 ] && [ ! -e $run/config.json ] && [ -e .g1run/run.tgz ]; then
-      tar xzf .g1run/run.tgz -C /tmp && echo "unpacked the carried run into $run"
-    fi
-    train_run $run ${TRAIN_S:-540} --config $G1 --config.srl.method=pvp \
-      --config.num_envs=${N_G1:-8192} --config.num_seeds=${G1_SEEDS:-1} \
-      --config.log.tensorboard=False --config.log.every=10 \
-      --config.checkpoint.every=20 --config.checkpoint.keep=1 --config.checkpoint.env_state=False \
-      ${G1_CAPS:+$(printf -- '--config.%s ' $G1_CAPS)} ${TRAIN_ARGS:-}
-    mkdir -p "$out/g1_pvp" && cp $run/*.json $run/metrics.jsonl $run/policy.msgpack "$out/g1_pvp/"
-    tar czf "$out/g1_pvp/run.tgz" -C /tmp g1_pvp && ls -la "$out/g1_pvp/run.tgz"
+    # pvp_jax.evaluate --physics both`) on $G1's recipe (MuJoCo Warp: carry .dev_warp_b
+    # after a call that carried .dev_warp_a); G1_CAPS (KEY=VALUE ...) on top, G1_SEEDS
+    # seeds vmapped, N_G1 envs each. See policy_run; a carried run is .g1run/run.tgz.
+    policy_run g1_pvp $G1 ${N_G1:-8192} ${G1_SEEDS:-1} ${G1_CAPS:-}
+    ;;
+  oli_policy)  # an Oli PPO+PvP policy on MuJoCo Warp for the 1 kHz check (Oli trains on
+    # MJX-JAX until one passes it, as G1 did): warp-lang unpacked as for g1_policy;
+    # OLI_SEEDS seeds vmapped, N_OLI envs each; OLI_PHYSICS (KEY=VALUE ...) replaces
+    # impl=warp. A carried run is .olirun/run.tgz.
+    python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after .dev_warp_a"; exit 3; }
+    policy_run oli_pvp $OLI ${N_OLI:-4096} ${OLI_SEEDS:-1} ${OLI_PHYSICS:-$P.impl=warp}
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
     # GPUs) and with full float32 physics, then, in one process, training rows per SRL
@@ -302,11 +315,17 @@ case "${1:-levers}" in
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || [ "$left" -lt 90 ] || bench oli_physics_warp "$left" \
       --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
     ;;
+  oli_warp)  # Oli 4096 on MuJoCo Warp against MJX-JAX in one process, on a machine that
+    # unpacked warp-lang (carry .dev_warp_b, and .warpcache, after a call that carried
+    # .dev_site and .dev_warp_a): physics-only, then training rows PPO and PPO + PvP
+    bench oli_warp ${OLI_WARP_S:-500} --config $OLI --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp} \
+      --skip env,rollout,update --variant "warp $P.impl=warp" --variant "jax"
+    ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
     bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | warp_stage | warp)"; exit 2 ;;
+       "precision_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac
