@@ -326,6 +326,6 @@ case "${1:-levers}" in
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
-       "physics_ab | flags_ab | align_ab | g1_levers | g1_policy | methods | precision |"\
+       "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
        "precision_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac

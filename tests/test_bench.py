@@ -3,6 +3,9 @@ checked here: performance is measured on the GPU, see docs/benchmarks.md)."""
 
 import gzip
 import json
+import pathlib
+import re
+import subprocess
 
 import pytest
 
@@ -99,3 +102,18 @@ def test_profile_adds_trace_summaries_to_the_rows(tmp_path):
   for kind in ("update", "train"):
     lines = row[f"{kind}_profile"]
     assert lines and all(0 < line["busy_ms"] <= line["span_ms"] + 1e-6 for line in lines.values())
+
+
+def test_gpu_plans_are_listed_where_users_look():
+  """Every plan of scripts/bench_gpu.sh is in its usage line and in docs/benchmarks.md."""
+  root = pathlib.Path(__file__).resolve().parents[1]
+  script = root / "scripts" / "bench_gpu.sh"
+  subprocess.run(["bash", "-n", str(script)], check=True)
+  text = script.read_text()
+  plans = re.findall(r"^  ([a-z0-9_]+)\)", text, flags=re.M)
+  usage = re.search(r"unknown plan \$1 \((.*?)\)\"", text, flags=re.S).group(1)
+  listed = set(re.findall(r"[a-z0-9_]+", usage))
+  assert len(plans) > 10 and set(plans) == listed, set(plans) ^ listed
+  doc = (root / "docs" / "benchmarks.md").read_text()
+  missing = [p for p in plans if f"`{p}`" not in doc]
+  assert not missing, f"plans not named in docs/benchmarks.md: {missing}"
