@@ -145,6 +145,9 @@ pack_cache() {  # PACK_CACHE=1: both caches, =jax or =warp: that one (a call ret
 PACK_CACHE=${PACK_CACHE:-0}
 [ "$PACK_CACHE" != 0 ] && trap pack_cache EXIT
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu.csv" 2>/dev/null
+# the card's clock and power caps: two cards of one kind may differ in them (separate
+# query: a field an older driver lacks fails the whole query)
+nvidia-smi --query-gpu=clocks.max.sm,clocks.max.mem,power.limit,power.max_limit --format=csv >> "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
     bench oli_robot_vs_default 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none --skip env,update \
