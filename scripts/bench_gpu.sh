@@ -107,7 +107,8 @@ policy_run() {  # name config n_envs n_seeds [KEY=VALUE ...]: TRAIN_S s of the t
   # RESUME=1 continues the run of an earlier call on the same warm machine, or, on a fresh
   # one, the run.tgz of an earlier call carried as .<robot>run/run.tgz (git-ignored, e.g.
   # `mkdir -p .g1run && cp RESULTS/g1_pvp/run.tgz .g1run/`, carry [".g1run"]).
-  local name=$1 config=$2 n_envs=$3 n_seeds=$4 run=/tmp/$1 carried=.${1%_pvp}run/run.tgz
+  local name=$1 config=$2 n_envs=$3 n_seeds=$4
+  local run=/tmp/$name carried=.${name%_pvp}run/run.tgz
   shift 4
   if [ "${RESUME:-0}" = 1 ] && [ ! -e $run/config.json ] && [ -e $carried ]; then
     tar xzf $carried -C /tmp && echo "unpacked the carried run into $run"
@@ -268,8 +269,7 @@ case "${1:-levers}" in
   oli_policy)  # an Oli PPO+PvP policy on MuJoCo Warp for the 1 kHz check (Oli trains on
     # MJX-JAX until one passes it, as G1 did): warp-lang unpacked as for g1_policy;
     # OLI_SEEDS seeds vmapped, N_OLI envs each; OLI_PHYSICS (KEY=VALUE ...) replaces
-    # impl=warp. A carried run is .olirun/run.tgz.
-    python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after .dev_warp_a"; exit 3; }
+    # impl=warp (the config check names a missing warp-lang). A carried run is .olirun/run.tgz.
     policy_run oli_pvp $OLI ${N_OLI:-4096} ${OLI_SEEDS:-1} ${OLI_PHYSICS:-$P.impl=warp}
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
