@@ -176,6 +176,22 @@ def resolve_jacobian(name: str, backend: str) -> mujoco.mjtJacobian:
   return PHYSICS_JACOBIANS[name]
 
 
+def resolve_impl(name: str, backend: str, warp: bool) -> str:
+  """physics.impl -> 'jax' or 'warp'. 'auto' is MuJoCo Warp on a GPU (Oli training
+  2.8x, G1 4.9x MJX-JAX's env steps/s, docs/benchmarks.md) and MJX-JAX elsewhere: on a
+  CPU Warp matches it but runs 10x slower. A GPU without warp-lang falls back with a
+  notice (warp-lang is a dependency, so that is a broken install)."""
+  if name != "auto":
+    return name
+  if backend != "gpu":
+    return "jax"
+  if not warp:
+    print("[pvp_jax] physics.impl='auto': warp-lang does not load, so MJX-JAX runs "
+          "(about 3x slower on a GPU; pip install -e . installs MuJoCo Warp)")
+    return "jax"
+  return "warp"
+
+
 def remove_self_collision_pairs(scene: mujoco.MjSpec) -> None:
   """Deletes the explicit contact pairs that do not involve the floor (the robots
   collide through <pair>s only), in place: a speed lever (fewer constraint rows)."""
@@ -294,7 +310,8 @@ def validate_config(cfg: ml_collections.ConfigDict, spec: RobotSpec,
          f"one of {list(PHYSICS_JACOBIANS)}")
   _check(isinstance(ph.self_collisions, bool), "physics.self_collisions", ph.self_collisions,
          "True or False")
-  _check(ph.impl in ("jax", "warp"), "physics.impl", ph.impl, "'jax' or 'warp' (needs warp-lang)")
+  _check(ph.impl in ("auto", "jax", "warp"), "physics.impl", ph.impl,
+         "'auto' (Warp on a GPU, else MJX-JAX), 'jax' or 'warp' (needs warp-lang)")
   if ph.impl == "warp" and not warp_installed():
     _fail("physics.impl", ph.impl, "'jax', or 'warp' once warp-lang, a dependency of "
           "pvp_jax, loads (pip install -e .; MuJoCo Warp needs mujoco-mjx[warp])")
@@ -422,6 +439,7 @@ class VelocityEnv(brax_base.Env):
     spec: RobotSpec = robot.SPEC
     vel_limits = getattr(getattr(robot, "constants", None), "VELOCITY_LIMIT", None)
     validate_config(cfg, spec, vel_limits is not None)
+    cfg.physics.impl = resolve_impl(cfg.physics.impl, jax.default_backend(), warp_installed())
     cfg.lock()
     self._cfg, self._spec = cfg, spec
     self._n_substeps = int(round(cfg.ctrl_dt / cfg.sim_dt))

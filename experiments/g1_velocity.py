@@ -21,10 +21,10 @@ def get_config():
   c.env.overrides = envs.default_config(c.env.name)
   c.env.episode_length = 1000   # 20 s at 50 Hz
   c.num_envs = 8192             # Playground's G1 batch
-  # MuJoCo Warp: 4.9x MJX-JAX's training throughput for G1 at 8192 envs (H200); one GPU
-  # per run (its contact pool is one array). --config.env.overrides.physics.impl=jax for
-  # MJX-JAX.
-  c.env.overrides.physics.impl = "warp"
+  # MuJoCo Warp on a GPU (4.9x MJX-JAX's training throughput for G1 at 8192 envs, H200;
+  # one GPU per run: its contact pool is one array), MJX-JAX on a CPU, where Warp runs
+  # 10x slower. --config.env.overrides.physics.impl=jax (or warp) fixes the backend.
+  c.env.overrides.physics.impl = "auto"
   reward = c.env.overrides.reward
   reward.scales.termination = -200.0   # a fall costs 4 s of full tracking reward
   reward.scales.feet_phase = 1.0       # feet lift to the observed gait clock

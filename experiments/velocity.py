@@ -15,10 +15,14 @@ def get_config():
   c.env.episode_length = 2000   # 20 s at 100 Hz
   # Fast physics (docs/benchmarks.md): dt 0.005 s (2 substeps per control step) and
   # 4 / 8 solver iterations instead of 0.002 s and the robot file's 10 / 20: 4.3x the
-  # training throughput on an H100. A PPO+PvP policy trained on it (21M steps, not yet
-  # a stable gait) matches the 1 kHz MuJoCo reference on every KPI
-  # (python -m pvp_jax.evaluate --physics both).
+  # training throughput on an H100 (MJX-JAX). Policies trained on it match the 1 kHz
+  # MuJoCo reference on every KPI (python -m pvp_jax.evaluate --physics both).
   c.env.overrides.sim_dt = 0.005
   c.env.overrides.physics.iterations = 4
   c.env.overrides.physics.ls_iterations = 8
+  # MuJoCo Warp on a GPU, MJX-JAX elsewhere: PPO + PvP at 4096 envs trains at 912k env
+  # steps/s on Warp against 321k on MJX-JAX (H100, same process), and a policy trained on
+  # Warp (420M env steps, 8 minutes) walks and passes that check (docs/benchmarks.md,
+  # 2026-12-22). --config.env.overrides.physics.impl=jax (or warp) fixes the backend.
+  c.env.overrides.physics.impl = "auto"
   return c

@@ -756,8 +756,9 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   physics = getattr(getattr(env, "config", None), "physics", None)
   if num_devices > 1 and getattr(physics, "impl", "jax") == "warp":
     raise ValueError(f"config key 'num_devices' got {num_devices}; allowed with the env's "
-                     "physics.impl='warp': 1 (MuJoCo Warp's contact pool is one array for "
-                     "the whole batch, which is not sharded)")
+                     "physics.impl='warp' (which 'auto' picks on a GPU): 1 (MuJoCo Warp's "
+                     "contact pool is one array for the whole batch, which is not "
+                     "sharded); or set env.overrides.physics.impl='jax'")
   mesh = Mesh(np.array(devices[:num_devices]), ("data",))
 
   method = (make_method(config.srl, int(config.network.matmul_align),

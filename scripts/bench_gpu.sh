@@ -54,9 +54,10 @@ G1=experiments/g1_velocity.py
 P=env.overrides.physics
 ROBOT="env.overrides.sim_dt=0.002 $P.iterations=10 $P.ls_iterations=20"  # the robot files'
 PEER_CAPS="$P.iterations=3 $P.ls_iterations=5"  # Playground G1's solver caps
-# $G1 trains on MuJoCo Warp, but warp-lang does not fit one call's carry beside .dev_site
-# (warp_stage, then warp, unpack it over two calls): the one-call plans time G1 on MJX-JAX
-G1_JAX="--set $P.impl=jax"
+# $G1 and $OLI train on MuJoCo Warp on a GPU (physics.impl 'auto'), but warp-lang does not
+# fit one call's carry beside .dev_site (warp_stage, then warp, unpack it over two calls):
+# the one-call plans time them on MJX-JAX
+ON_JAX="--set $P.impl=jax"
 PHYSICS_ONLY="--methods= --skip env,rollout,update"  # bench rows: physics-only
 warp_rows="--methods pvp --skip env,rollout,update"  # the warp plans' G1 rows
 [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] && warp_rows=$PHYSICS_ONLY
@@ -151,21 +152,21 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$out/gpu
 nvidia-smi --query-gpu=clocks.max.sm,clocks.max.mem,power.limit,power.max_limit --format=csv >> "$out/gpu.csv" 2>/dev/null
 case "${1:-levers}" in
   levers)
-    bench oli_robot_vs_default 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none --skip env,update \
+    bench oli_robot_vs_default 280 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none --skip env,update \
       --variant "robot $ROBOT" --variant "default"
-    bench oli_physics_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods '' --skip rollout \
+    bench oli_physics_levers 260 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods '' --skip rollout \
       --variant "default" --variant "it2 $P.iterations=2 $P.ls_iterations=4" \
       --variant "nodr env.overrides.domain_randomization.enabled=False" \
       --variant "noself $P.self_collisions=False" \
       --variant "elliptic $P.cone=elliptic"
     ;;
   targets)
-    bench oli_4096 230 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
-    bench g1_8192 300 --config $G1 $G1_JAX --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
+    bench oli_4096 230 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none,pvp --skip env,rollout,update
+    bench g1_8192 300 --config $G1 $ON_JAX --num-envs ${N_G1:-8192} --methods none,pvp --skip env,rollout,update
     ;;
   scaling)  # the issue's env counts in one process: Oli physics-only, rollout-only and
     # training rows (PPO, PPO + PvP) with the peak memory at N_LIST envs
-    bench oli_scaling ${SCALING_S:-560} --config $OLI --num-envs ${N_LIST:-1024,4096,16384} \
+    bench oli_scaling ${SCALING_S:-560} --config $OLI $ON_JAX --num-envs ${N_LIST:-1024,4096,16384} \
       --methods none,pvp --skip env,update
     ;;
   peer)  # alone; its physics-only numbers come first, its training number last
@@ -175,7 +176,7 @@ case "${1:-levers}" in
     # with what is left of PLAN_S seconds (the device call's limit less the wheel install).
     # G1_LEVER ('NAME KEY=VALUE ...') adds a second variant of ours after the default;
     # G1_VARIANT ('NAME KEY=VALUE ...') replaces the default.
-    bench g1_8192 ${G1_S:-250} --config $G1 $G1_JAX --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
+    bench g1_8192 ${G1_S:-250} --config $G1 $ON_JAX --num-envs ${N_G1:-8192} --methods ${G1_METHODS:-pvp,none} \
       --skip env,rollout,physics,update ${G1_LEVER:+--variant default --variant "$G1_LEVER"} \
       ${G1_VARIANT:+--variant "$G1_VARIANT"}
     peer_rest
@@ -185,9 +186,9 @@ case "${1:-levers}" in
     # networks and twice the minibatches for PPO and PvP (time per minibatch step flat:
     # launch-bound; halved: throughput-bound). On 2026-12-13 (H200) a row took 41-52 s,
     # nearly all of it compile.
-    bench oli_update 280 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,spr \
+    bench oli_update 280 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none,pvp,vae,spr \
       --skip env,rollout,physics,train --profile /tmp/traces
-    bench oli_update_levers 260 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp \
+    bench oli_update_levers 260 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none,pvp \
       --skip env,rollout,physics,train --variant "f32 network.compute_dtype=float32" \
       --variant "mb8 ppo.num_minibatches=8"
     ;;
@@ -200,7 +201,7 @@ case "${1:-levers}" in
       timeout 120 python3 scripts/bench_rng.py 2>&1 | grep -v -E "$NOISE" | tee "$out/rng.json" \
         | tee -a "$out/bench.log"
     fi
-    bench spr_update ${SPR_S:-400} --config $OLI --num-envs ${N_OLI:-4096} --methods none,spr \
+    bench spr_update ${SPR_S:-400} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none,spr \
       --skip env,rollout,physics,train --profile /tmp/traces \
       --variant "bf16" --variant "f32 network.compute_dtype=float32"
     ;;
@@ -208,12 +209,12 @@ case "${1:-levers}" in
     # the tree BASE_TREE (an earlier commit's pvp_jax envs robots experiments, e.g. from
     # `git archive REV pvp_jax envs robots experiments | tar x -C .bench_base`), then of
     # this tree (with trace summaries); update-only rows predict the training cost
-    TREE=${BASE_TREE:?set BASE_TREE} bench base_update 160 --config $OLI --num-envs ${N_OLI:-4096} \
+    TREE=${BASE_TREE:?set BASE_TREE} bench base_update 160 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
       --methods ${AB_METHODS:-none,pvp,spr} --skip env,rollout,physics,train
-    bench oli_update 190 --config $OLI --num-envs ${N_OLI:-4096} --methods ${AB_METHODS:-none,pvp,spr} \
+    bench oli_update 190 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods ${AB_METHODS:-none,pvp,spr} \
       --skip env,rollout,physics,train --profile /tmp/traces
     if [ -n "${EXTRA_TREE:-}" ]; then  # a third tree, e.g. this one with one change made or undone
-      TREE=$EXTRA_TREE bench extra_update 110 --config $OLI --num-envs ${N_OLI:-4096} \
+      TREE=$EXTRA_TREE bench extra_update 110 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
         --methods none,pvp --skip env,rollout,physics,train
     fi
     ;;
@@ -221,12 +222,12 @@ case "${1:-levers}" in
     # this tree's Oli training rows: a change to the simulated model, measured in one call.
     # AB_ROBOTS='oli' drops the G1 pair (160 s) for a shorter call.
     for robot in ${AB_ROBOTS:-oli g1}; do
-      case $robot in oli) set -- $OLI ${N_OLI:-4096} ;; *) set -- "$G1 $G1_JAX" ${N_G1:-8192} ;; esac
+      case $robot in oli) set -- "$OLI $ON_JAX" ${N_OLI:-4096} ;; *) set -- "$G1 $ON_JAX" ${N_G1:-8192} ;; esac
       TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_$robot 80 --config $1 --num-envs $2 \
         $PHYSICS_ONLY
       bench physics_$robot 80 --config $1 --num-envs $2 $PHYSICS_ONLY
     done
-    bench oli_train 230 --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
+    bench oli_train 230 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
   flags_ab)  # Oli 4096 in one call: physics-only of BASE_TREE and of this tree, this
@@ -235,50 +236,50 @@ case "${1:-levers}" in
     # launch per kernel and per loop iteration).
     lever=${XLA_LEVER:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}
     n=${N_OLI:-4096}
-    TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_oli 80 --config $OLI --num-envs $n \
+    TREE=${BASE_TREE:?set BASE_TREE} bench base_physics_oli 80 --config $OLI $ON_JAX --num-envs $n \
       $PHYSICS_ONLY
-    bench physics_oli 80 --config $OLI --num-envs $n $PHYSICS_ONLY
-    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench physics_oli_lever 80 --config $OLI --num-envs $n \
+    bench physics_oli 80 --config $OLI $ON_JAX --num-envs $n $PHYSICS_ONLY
+    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench physics_oli_lever 80 --config $OLI $ON_JAX --num-envs $n \
       $PHYSICS_ONLY
-    bench oli_train 200 --config $OLI --num-envs $n --methods pvp,none \
+    bench oli_train 200 --config $OLI $ON_JAX --num-envs $n --methods pvp,none \
       --skip env,rollout,physics,update
-    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI --num-envs $n \
+    XLA_FLAGS="${XLA_FLAGS:-} $lever" bench oli_train_lever 120 --config $OLI $ON_JAX --num-envs $n \
       --methods pvp --skip env,rollout,physics,update
     ;;
   g1_levers)  # G1 8192 physics-only, one process: the default caps, the peer's caps, then
     # levers on top of the peer's caps (floor pairs only; 2 / 4 iterations), same 10 substeps
-    bench g1_physics_levers 300 --config $G1 $G1_JAX --num-envs ${N_G1:-8192} $PHYSICS_ONLY \
+    bench g1_physics_levers 300 --config $G1 $ON_JAX --num-envs ${N_G1:-8192} $PHYSICS_ONLY \
       --variant "default" --variant "peer_caps $PEER_CAPS" \
       --variant "peer_caps_noself $PEER_CAPS $P.self_collisions=False" \
       --variant "it2 $P.iterations=2 $P.ls_iterations=4"
     ;;
   align_ab)  # Oli 4096 in one process: update-only rows with plain matmuls, then with the
     # default network.matmul_align (zero-padded GEMM inputs), then training rows
-    bench oli_update_align ${ALIGN_UPDATE_S:-240} --config $OLI --num-envs ${N_OLI:-4096} \
+    bench oli_update_align ${ALIGN_UPDATE_S:-240} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
       --methods none,pvp --skip env,rollout,physics,train \
       --variant "align1 network.matmul_align=1" --variant "default"
-    bench oli_train ${ALIGN_TRAIN_S:-200} --config $OLI --num-envs ${N_OLI:-4096} --methods pvp,none \
+    bench oli_train ${ALIGN_TRAIN_S:-200} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods pvp,none \
       --skip env,rollout,physics,update
     ;;
   g1_policy)  # a G1 PPO+PvP policy for the 1 kHz check on the CPU (`python -m
     # pvp_jax.evaluate --physics both`) on $G1's recipe (MuJoCo Warp: carry .dev_warp_b
     # after a call that carried .dev_warp_a); G1_CAPS (KEY=VALUE ...) on top, G1_SEEDS
     # seeds vmapped, N_G1 envs each. See policy_run; a carried run is .g1run/run.tgz.
-    policy_run g1_pvp $G1 ${N_G1:-8192} ${G1_SEEDS:-1} ${G1_CAPS:-}
+    policy_run g1_pvp $G1 ${N_G1:-8192} ${G1_SEEDS:-1} $P.impl=warp ${G1_CAPS:-}
     ;;
-  oli_policy)  # an Oli PPO+PvP policy on MuJoCo Warp for the 1 kHz check (Oli trains on
-    # MJX-JAX until one passes it, as G1 did): warp-lang unpacked as for g1_policy;
-    # OLI_SEEDS seeds vmapped, N_OLI envs each; OLI_PHYSICS (KEY=VALUE ...) replaces
-    # impl=warp (the config check names a missing warp-lang). A carried run is .olirun/run.tgz.
+  oli_policy)  # an Oli PPO+PvP policy on MuJoCo Warp for the 1 kHz check, warp-lang
+    # unpacked as for g1_policy (impl=warp, not 'auto': the config check names a missing
+    # warp-lang); OLI_SEEDS seeds vmapped, N_OLI envs each; OLI_PHYSICS (KEY=VALUE ...)
+    # replaces impl=warp. A carried run is .olirun/run.tgz.
     policy_run oli_pvp $OLI ${N_OLI:-4096} ${OLI_SEEDS:-1} ${OLI_PHYSICS:-$P.impl=warp}
     ;;
   precision)  # Oli 4096: physics-only with JAX's default matmul precision (TF32 on NVIDIA
     # GPUs) and with full float32 physics, then, in one process, training rows per SRL
     # method (PPO first) with float32 networks and with bfloat16 networks (the SRL layers
     # follow network.compute_dtype)
-    bench oli_physics_precision 90 --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
+    bench oli_physics_precision 90 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} $PHYSICS_ONLY \
       --variant "default" --variant "physics_highest $P.matmul_precision=highest"
-    bench oli_train_precision ${PRECISION_S:-450} --config $OLI --num-envs ${N_OLI:-4096} \
+    bench oli_train_precision ${PRECISION_S:-450} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
       --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,physics,update \
       --variant "float32 network.compute_dtype=float32" --variant "bf16"
     ;;
@@ -290,7 +291,7 @@ case "${1:-levers}" in
     method=${PL_METHOD:-pvp}
     for dtype in float32 bfloat16; do
       run=/tmp/precision_${method}_$dtype
-      train_run $run ${TRAIN_S:-270} --config $OLI --config.srl.method=$method \
+      train_run $run ${TRAIN_S:-270} --config $OLI --config.$P.impl=jax --config.srl.method=$method \
         --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
         --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
         --config.checkpoint.every=50 --config.checkpoint.keep=1
@@ -311,21 +312,21 @@ case "${1:-levers}" in
     # warp_stage ran physics-only, to spare device time)
     python3 -c "import warp" 2>/dev/null || { echo "no warp-lang: carry .dev_warp_b after warp_stage"; exit 3; }
     bench g1_warp ${WARP_S:-250} --config $G1 --num-envs ${N_G1:-8192} $warp_rows \
-      --variant "warp" ${WARP_BASELINE:+--variant "jax $P.impl=jax"}
+      --variant "warp $P.impl=warp" ${WARP_BASELINE:+--variant "jax $P.impl=jax"}
     if python3 -c "import mujoco_playground" 2>/dev/null; then PEER_IMPL=warp peer_rest
     else echo "no Playground: the peer skipped"; fi
     left=$(plan_left)
     [ "${WARP_PHYSICS_ONLY:-0}" = 1 ] || [ "$left" -lt 90 ] || bench oli_physics_warp "$left" \
-      --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax"
+      --config $OLI --num-envs ${N_OLI:-4096} $PHYSICS_ONLY --variant "warp $P.impl=warp" --variant "jax $P.impl=jax"
     ;;
   oli_warp)  # Oli 4096 on MuJoCo Warp against MJX-JAX in one process, on a machine that
     # unpacked warp-lang (carry .dev_warp_b, and .warpcache, after a call that carried
     # .dev_site and .dev_warp_a): physics-only, then training rows PPO and PPO + PvP
     bench oli_warp ${OLI_WARP_S:-500} --config $OLI --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp} \
-      --skip env,rollout,update --variant "warp $P.impl=warp" --variant "jax"
+      --skip env,rollout,update --variant "warp $P.impl=warp" --variant "jax $P.impl=jax"
     ;;
   methods)  # training per method (75-90 s compile a row on 2026-12-13)
-    bench oli_train_methods 550 --config $OLI --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
+    bench oli_train_methods 550 --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} --methods none,pvp,vae,simsiam,spr \
       --skip env,rollout,physics,update
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\

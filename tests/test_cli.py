@@ -65,6 +65,7 @@ def test_method_defaults_smoke_and_cpu_fallback():
   assert cpu.num_envs == config_lib.CPU_FALLBACK_NUM_ENVS
   gpu = config_lib.resolve(full, backend="gpu")
   assert (gpu.num_envs, gpu.num_iterations) == (4096, 30000)
+  assert gpu.env.overrides.physics.impl == "auto"   # MuJoCo Warp on a GPU
 
 
 def test_g1_experiment_holds_the_walking_recipe():
@@ -75,7 +76,7 @@ def test_g1_experiment_holds_the_walking_recipe():
   g1_config = train.load_config_file(str(ROOT / "experiments" / "g1_velocity.py"))
   gpu = config_lib.resolve(g1_config, backend="gpu")
   env = gpu.env.overrides
-  assert (gpu.num_envs, env.physics.impl) == (8192, "warp")
+  assert (gpu.num_envs, env.physics.impl) == (8192, "auto")   # MuJoCo Warp on a GPU
   assert (env.reward.scales.termination, env.reward.scales.feet_phase) == (-200.0, 1.0)
   velocity.validate_config(env, g1.SPEC, has_velocity_limits=True)
   penalised = velocity.joint_pattern_matches(env.reward.joint_deviation_joints,

@@ -697,6 +697,20 @@ def test_warp_buffers_bound_the_pairs_contacts():
   assert velocity.warp_buffer_sizes(oli.mj_model, cfg) == (5, 7)
 
 
+def test_auto_impl_is_warp_on_a_gpu_only(capsys):
+  assert velocity.resolve_impl("auto", "gpu", warp=True) == "warp"
+  assert velocity.resolve_impl("auto", "cpu", warp=True) == "jax"
+  assert velocity.resolve_impl("jax", "gpu", warp=True) == "jax"
+  assert velocity.resolve_impl("warp", "cpu", warp=True) == "warp"
+  assert capsys.readouterr().out == ""
+  assert velocity.resolve_impl("auto", "gpu", warp=False) == "jax"
+  assert "warp-lang does not load" in capsys.readouterr().out
+  # the env holds the backend it runs (the trainer and the evaluator read it there)
+  assert envs.make(OLI, physics=dict(impl="auto")).config.physics.impl == "jax"
+  with pytest.raises(ValueError, match=r"physics\.impl='wrap'.*'auto'"):
+    envs.make(OLI, physics=dict(impl="wrap"))
+
+
 @pytest.mark.skipif(velocity.warp_installed(), reason="warp-lang is installed")
 def test_warp_impl_without_warp_lang_fails_naming_the_key():
   with pytest.raises(ValueError, match=r"physics\.impl='warp'.*warp-lang"):
