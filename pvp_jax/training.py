@@ -728,9 +728,13 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   import envs as env_registry  # noqa: PLC0415 (keeps pvp_jax importable without envs)
 
   config = validate(with_method_defaults(config))
+  devices = jax.local_devices()
+  num_devices = len(devices) if config.num_devices == -1 else int(config.num_devices)
   if env is None:
     overrides = config.env.overrides
     overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)
+    if num_devices > 1 and overrides.get("physics", {}).get("impl") == "auto":
+      overrides["physics"]["impl"] = "jax"  # Warp's contact pool does not shard
     env = env_registry.make(config.env.name, **overrides)
   episode_length = int(config.env.episode_length)
   if episode_length == -1:
@@ -745,8 +749,6 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   proprio_dim = int(np.prod(sizes["state"]))
   privileged_dim = int(np.prod(sizes["privileged_state"]))
 
-  devices = jax.local_devices()
-  num_devices = len(devices) if config.num_devices == -1 else int(config.num_devices)
   if num_devices > len(devices):
     raise ValueError(f"config key 'num_devices' got {num_devices}; allowed: -1 or 1.."
                      f"{len(devices)} (local devices)")
@@ -756,9 +758,8 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   physics = getattr(getattr(env, "config", None), "physics", None)
   if num_devices > 1 and getattr(physics, "impl", "jax") == "warp":
     raise ValueError(f"config key 'num_devices' got {num_devices}; allowed with the env's "
-                     "physics.impl='warp' (which 'auto' picks on a GPU): 1 (MuJoCo Warp's "
-                     "contact pool is one array for the whole batch, which is not "
-                     "sharded); or set env.overrides.physics.impl='jax'")
+                     "physics.impl='warp': 1 (MuJoCo Warp's contact pool is one array for "
+                     "the whole batch, which is not sharded)")
   mesh = Mesh(np.array(devices[:num_devices]), ("data",))
 
   method = (make_method(config.srl, int(config.network.matmul_align),
