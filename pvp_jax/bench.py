@@ -309,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       f"{sweep.error_text(e)}") from e
   except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
     parser.error(sweep.error_text(e))
-  from pvp_jax.training import make_trainer  # noqa: PLC0415
+  from pvp_jax.training import make_trainer, physics_impl  # noqa: PLC0415
 
   rows, retimers = [], []  # retimers: (row, key, re-timer) for the rounds
   result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
@@ -323,7 +323,8 @@ def main(argv: Sequence[str] | None = None) -> int:
       trainer = make_trainer(config)
       std = float(config.network.init_std) if args.actions == "random" else None
       row = {"variant": name, "num_envs": num_envs, "method": method,
-             "task": config.env.name, "substeps": int(getattr(trainer.env, "n_substeps", 0))}
+             "task": config.env.name, "substeps": int(getattr(trainer.env, "n_substeps", 0)),
+             "physics_impl": physics_impl(trainer.env)}
       if i == 0 and "physics" not in skip:
         physics = physics_only(trainer.env, num_envs, args.repeats, std)
         if physics is not None:

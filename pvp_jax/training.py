@@ -90,6 +90,12 @@ class FinalObsWrapper(Wrapper):
     return state
 
 
+def physics_impl(env) -> str | None:
+  """The MJX backend `env` runs, 'jax' or 'warp' (what its physics.impl 'auto' resolved
+  to on this machine); None for an env without MJX physics settings."""
+  return getattr(getattr(getattr(env, "config", None), "physics", None), "impl", None)
+
+
 def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
   """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
   With domain randomisation every one of the num_seeds * num_envs envs gets its own
@@ -755,8 +761,7 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   if config.num_envs % num_devices:
     raise ValueError(f"config key 'num_envs' got {config.num_envs}; allowed: a multiple of "
                      f"the number of devices ({num_devices})")
-  physics = getattr(getattr(env, "config", None), "physics", None)
-  if num_devices > 1 and getattr(physics, "impl", "jax") == "warp":
+  if num_devices > 1 and physics_impl(env) == "warp":
     raise ValueError(f"config key 'num_devices' got {num_devices}; allowed with the env's "
                      "physics.impl='warp': 1 (MuJoCo Warp's contact pool is one array for "
                      "the whole batch, which is not sharded)")

@@ -27,6 +27,7 @@ def test_variants_are_measured_in_one_process_and_written(tmp_path):
     assert row["rollout_sps"] > 0 and row["train_sps"] > 0 and row["compile_s"] >= 0
     assert row["update_sps"] > 0
     assert "physics_sps" not in row          # the pointmass has no MJX model
+    assert row["physics_impl"] is None
     assert "env_sps" not in row              # skipped
 
 

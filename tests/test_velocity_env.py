@@ -21,6 +21,7 @@ from brax.envs.wrappers import training
 
 import envs
 from envs import rewards, velocity
+from pvp_jax.training import physics_impl
 
 OLI = "LimX-Oli-31dof-Velocity"
 ROUGH = "LimX-Oli-31dof-Velocity-Rough"
@@ -705,8 +706,8 @@ def test_auto_impl_is_warp_on_a_gpu_only(capsys):
   assert capsys.readouterr().out == ""
   assert velocity.resolve_impl("auto", "gpu", warp=False) == "jax"
   assert "warp-lang does not load" in capsys.readouterr().out
-  # the env holds the backend it runs (the trainer and the evaluator read it there)
-  assert envs.make(OLI, physics=dict(impl="auto")).config.physics.impl == "jax"
+  # the env holds the backend it runs (the trainer, the bench and the evaluator read it)
+  assert physics_impl(envs.make(OLI, physics=dict(impl="auto"))) == "jax"
   with pytest.raises(ValueError, match=r"physics\.impl='wrap'.*'auto'"):
     envs.make(OLI, physics=dict(impl="wrap"))
 
