@@ -316,7 +316,8 @@ def physics_info(env, kind: str) -> dict[str, Any]:
   if m is None:
     return {"engine": f"{type(env).__name__} ({getattr(env, 'backend', 'jax')})",
             "ctrl_dt": ctrl_dt}
-  return {"engine": f"MJX {getattr(env.config.physics, 'impl', 'jax')}", "dt": m.opt.timestep,
+  from pvp_jax.training import physics_impl  # noqa: PLC0415
+  return {"engine": f"MJX {physics_impl(env) or 'jax'}", "dt": m.opt.timestep,
           "steps_per_control": int(getattr(env, "n_substeps", round(ctrl_dt / m.opt.timestep))),
           "iterations": int(m.opt.iterations), "ls_iterations": int(m.opt.ls_iterations),
           "cone": _cone_name(m), "contact_pairs": int(m.npair), "ctrl_dt": ctrl_dt}

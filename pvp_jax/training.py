@@ -740,7 +740,7 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
     overrides = config.env.overrides
     overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)
     if num_devices > 1 and overrides.get("physics", {}).get("impl") == "auto":
-      overrides["physics"]["impl"] = "jax"  # Warp's contact pool does not shard
+      overrides["physics"] = {**overrides["physics"], "impl": "jax"}  # Warp's pool does not shard
     env = env_registry.make(config.env.name, **overrides)
   episode_length = int(config.env.episode_length)
   if episode_length == -1:
