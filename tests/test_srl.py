@@ -5,7 +5,6 @@ import dataclasses
 import re
 import types
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -17,7 +16,7 @@ from pvp_jax.config import tiny_config
 from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
-from pvp_jax.srl.simsiam import SiamesePredictor, batchnorm_relu, negative_cosine
+from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
 from pvp_jax.srl.spr import OnlinePredictor, Projector, project_predict, window_valid
 from pvp_jax.srl.vae import gaussian_kl_to_standard
 from pvp_jax.training import Trainer, make_trainer, shared_input_keys
@@ -59,48 +58,15 @@ def test_siamese_predictor_normalises_each_view_on_its_own():
   mask = (jnp.arange(32) % 3 > 0).astype(jnp.float32)
 
   def second_view(first):
-    return module.apply(variables, jnp.stack([first, z2]), mask)[1]
+    p, _ = module.apply(variables, jnp.stack([first, z2]), mask, mutable=["batch_stats"])
+    return p[1]
   np.testing.assert_allclose(second_view(z1), second_view(5.0 * z1 + 3.0), rtol=1e-5, atol=1e-6)
   # Masked-out samples of a view do not move its statistics.
-  p = module.apply(variables, jnp.stack([z1, z2]), mask)
+  p, _ = module.apply(variables, jnp.stack([z1, z2]), mask, mutable=["batch_stats"])
   z2_moved = jnp.where(mask[:, None] > 0, z2, 100.0)
-  p_moved = module.apply(variables, jnp.stack([z1, z2_moved]), mask)
+  p_moved, _ = module.apply(variables, jnp.stack([z1, z2_moved]), mask, mutable=["batch_stats"])
   kept = np.asarray(mask) > 0
   np.testing.assert_allclose(p[1][kept], p_moved[1][kept], rtol=1e-5, atol=1e-6)
-
-
-def test_batchnorm_relu_matches_flax_batchnorm_and_its_gradients():
-  """Our VJP (bf16 storage on a GPU) against autodiff of flax's train-mode BatchNorm +
-  ReLU per view, masked statistics included."""
-  k = jax.random.split(jax.random.PRNGKey(0), 5)
-  h = jax.random.normal(k[0], (2, 64, 16)) * 3.0 + 1.0
-  scale = jax.random.uniform(k[1], (16,), minval=0.5, maxval=1.5)
-  bias = 0.3 * jax.random.normal(k[2], (16,))
-  mask = (jnp.arange(64) % 3 > 0).astype(jnp.float32)
-  cotangent = jax.random.normal(k[3], h.shape)
-  batch_norm = nn.BatchNorm(use_running_average=False)
-
-  def flax_reference(h, scale, bias):
-    views = []
-    for view in h:
-      stats = batch_norm.init(k[4], view, mask=mask[:, None])["batch_stats"]
-      y, _ = batch_norm.apply({"params": {"scale": scale, "bias": bias}, "batch_stats": stats},
-                              view, mask=mask[:, None], mutable=["batch_stats"])
-      views.append(nn.relu(y))
-    return jnp.stack(views)
-
-  expected, expected_vjp = jax.vjp(flax_reference, h, scale, bias)
-  got, got_vjp = jax.vjp(lambda h, s, b: batchnorm_relu(h, s, b, mask), h, scale, bias)
-  np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
-  for g, e in zip(got_vjp(cotangent), expected_vjp(cotangent)):
-    np.testing.assert_allclose(g, e, rtol=1e-4, atol=1e-5)
-  # bf16 storage: the output and the input gradient come back in bf16, near float32's.
-  got16, vjp16 = jax.vjp(lambda h: batchnorm_relu(h, scale, bias, mask), h.astype(jnp.bfloat16))
-  (dh16,) = vjp16(cotangent.astype(jnp.bfloat16))
-  assert got16.dtype == dh16.dtype == jnp.bfloat16
-  np.testing.assert_allclose(got16.astype(jnp.float32), expected, rtol=0.05, atol=0.05)
-  np.testing.assert_allclose(dh16.astype(jnp.float32), expected_vjp(cotangent)[0], rtol=0.05,
-                             atol=0.05)
 
 
 def test_pvp_gradient_skips_the_target_branch(pvp_setup):
@@ -120,7 +86,8 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
 
   def reference(e, detach):
     z, zm = _encode(e, batch["view_full"]), _encode(e, batch["view_masked"])
-    p, pm = module.apply({"params": state.params}, jnp.stack([z, zm]), mask)
+    (p, pm), _ = module.apply({"params": state.params, **state.extra}, jnp.stack([z, zm]),
+                              mask, mutable=["batch_stats"])
     tz, tzm = (z_const, zm_const) if detach else (z, zm)
     return 0.5 * jnp.mean(-cosine(p, tzm) - cosine(pm, tz))
 

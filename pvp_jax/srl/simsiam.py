@@ -13,60 +13,16 @@ import jax.numpy as jnp
 from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
 from pvp_jax.srl.augmentations import make_augmentation
 
-BN_EPSILON = 1e-5  # flax's and PyTorch's BatchNorm default
 
-
-def _bn_statistics(h, weight):
-  """Per-view mean and inverse std [V, H] of h [V, B, H] over the samples of weight [B]
-  (the kept ones), in float32: flax's fast variance E[h^2] - E[h]^2, clipped at 0."""
-  hf, w = h.astype(jnp.float32), weight[None, :, None]
-  count = jnp.maximum(weight.sum(), 1.0)
-  mean = (hf * w).sum(axis=1) / count
-  var = jnp.maximum((hf * hf * w).sum(axis=1) / count - mean * mean, 0.0)
-  return mean, jax.lax.rsqrt(var + BN_EPSILON), count
-
-
-@jax.custom_vjp
-def batchnorm_relu(h, scale, bias, weight):
-  """relu(train-mode BatchNorm(h)) per view: h [V, B, H] in the compute dtype, statistics
-  over the samples with weight [B] = 1 (all samples are normalised with them), scale and
-  bias [H] shared by the views. Its own VJP keeps every [V, B, H] tensor in h's dtype and
-  recomputes the normalised layer from h: autodiff of flax's BatchNorm stored float32
-  copies of the layer (bandwidth-bound passes on a GPU)."""
-  return _bn_relu_forward(h, scale, bias, weight)[0]
-
-
-def _bn_relu_forward(h, scale, bias, weight):
-  mean, inv_std, count = _bn_statistics(h, weight)
-  y = (h.astype(jnp.float32) - mean[:, None]) * (inv_std * scale)[:, None] + bias
-  return jnp.maximum(y, 0.0).astype(h.dtype), (h, scale, bias, weight, mean, inv_std, count)
-
-
-def _bn_relu_backward(residuals, da):
-  """d/dh_i = scale * s * [g_i - (w_i / n) (sum_j g_j + xhat_i sum_j g_j xhat_j)] with
-  g = da where the output is positive, xhat = (h - mean) s, s the inverse std."""
-  h, scale, bias, weight, mean, inv_std, count = residuals
-  xhat = (h.astype(jnp.float32) - mean[:, None]) * inv_std[:, None]
-  g = jnp.where(xhat * scale + bias > 0.0, da.astype(jnp.float32), 0.0)
-  sum_g, sum_gx = g.sum(axis=1), (g * xhat).sum(axis=1)
-  k = weight[None, :, None] / count
-  dh = (scale * inv_std)[:, None] * (g - k * (sum_g[:, None] + xhat * sum_gx[:, None]))
-  return dh.astype(h.dtype), sum_gx.sum(axis=0), sum_g.sum(axis=0), jnp.zeros_like(weight)
-
-
-batchnorm_relu.defvjp(_bn_relu_forward, _bn_relu_backward)
-
-
-class _BatchNormReLU(nn.Module):
-  """`batchnorm_relu` with its learned scale and bias. No running statistics: the
-  predictor runs in train mode only (in training), so they would never be read."""
+class _BatchNorm(nn.Module):
+  """Train-mode BatchNorm over the kept samples of this minibatch (mask positional, for
+  nn.vmap); flax computes the statistics in float32 for any dtype."""
+  dtype: Any = jnp.float32
 
   @nn.compact
-  def __call__(self, h, mask=None):
-    scale = self.param("scale", nn.initializers.ones, (h.shape[-1],))
-    bias = self.param("bias", nn.initializers.zeros, (h.shape[-1],))
-    weight = jnp.ones(h.shape[1]) if mask is None else mask.astype(jnp.float32)
-    return batchnorm_relu(h, scale, bias, weight)
+  def __call__(self, h, mask):
+    return nn.BatchNorm(use_running_average=False, momentum=0.9, dtype=self.dtype)(
+        h, mask=None if mask is None else mask[:, None])
 
 
 class SiamesePredictor(nn.Module):
@@ -81,8 +37,10 @@ class SiamesePredictor(nn.Module):
   @nn.compact
   def __call__(self, z, mask=None):
     h = nn.Dense(self.hidden, use_bias=False, dtype=self.dtype)(z)
-    a = _BatchNormReLU(name="BatchNorm_0")(h, mask)
-    return nn.Dense(self.out, dtype=self.dtype)(a).astype(jnp.float32)
+    per_view = nn.vmap(_BatchNorm, in_axes=(0, None), variable_axes={"params": None,
+                       "batch_stats": 0}, split_rngs={"params": False})
+    p = nn.Dense(self.out, dtype=self.dtype)(nn.relu(per_view(self.dtype)(h, mask)))
+    return p.astype(jnp.float32)
 
 
 def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
@@ -94,8 +52,9 @@ def negative_cosine(p: jax.Array, z: jax.Array) -> jax.Array:
 
 
 def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
-  params = SiamesePredictor(hidden, feature_dim).init(rng, jnp.zeros((2, 2, feature_dim)))
-  return SRLState(params=params["params"], extra={})
+  module = SiamesePredictor(hidden, feature_dim)
+  variables = module.init(rng, jnp.zeros((2, 2, feature_dim)))
+  return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
 
 
 def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask,
@@ -103,11 +62,11 @@ def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask,
   """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
   z = jnp.stack([z1, z2])
   module = SiamesePredictor(hidden, z1.shape[-1], dtype)
-  p = module.apply({"params": params}, z, mask)
+  p, updates = module.apply({"params": params, **extra}, z, mask, mutable=["batch_stats"])
   per_sample = negative_cosine(p, z[::-1]).sum(axis=0)
   loss = scale * masked_mean(per_sample, mask)
   cos = -0.5 * masked_mean(per_sample, mask)
-  return loss, (extra, {"cosine": cos})
+  return loss, ({"batch_stats": updates["batch_stats"]}, {"cosine": cos})
 
 
 class SimSiam(SRLMethod):
