@@ -56,10 +56,10 @@ def _take(a: jax.Array, cols: Sequence[int], axis: int) -> jax.Array:
 class MLP(nn.Module):
   """Dense layers with ELU between them (and after the last if `activate_final`).
 
-  With `views` (slot views of x: objects with `cols` and `values`, e.g. srl.SlotView;
-  their x is this x) it returns (z, [z_view, ...]). A view differs from x only in
-  columns cols, so its first-layer pre-activation is x's plus
-  (values - x[..., cols]) @ W[cols]: the [B, D] x [D, H] product and its weight
+  With `views` (slot views of x's first rows: objects with `rows`, `cols` and `values`,
+  e.g. srl.SlotView; their x is this x) it returns (z, [z_view, ...]). A view differs
+  from those rows of x only in columns cols, so its first-layer pre-activation is theirs
+  plus (values - x[:rows, cols]) @ W[cols]: the [B, D] x [D, H] product and its weight
   gradient are computed once for x and all views; the later layers run per view."""
 
   features: Sequence[int]
@@ -76,7 +76,8 @@ class MLP(nn.Module):
       hs = [dense(h) for h in hs]
       if i == 0 and views:
         kernel = dense.variables["params"]["kernel"]
-        hs += [hs[0] + self._slot_delta(x, kernel, v, dot_general) for v in views]
+        hs += [hs[0][:v.rows] + self._slot_delta(x[:v.rows], kernel, v, dot_general)
+               for v in views]
       if i < len(self.features) - 1 or self.activate_final:
         hs = [nn.elu(h) for h in hs]
     zs = [h.astype(jnp.float32) for h in hs]

@@ -19,6 +19,11 @@ SRL gate: the SRL term is on in iterations with iteration % srl.interval == 0. W
 interval > 1 the step holds two update branches under lax.cond on the (seed-shared)
 iteration: the off branch never touches the SRL parameters, their optimiser state or
 EMA targets (and skips the SRL compute).
+
+Data proportion p: the SRL loss of a minibatch sees its first round(p * B) samples (at
+least one). The minibatch is a slice of a fresh permutation, so they are a uniform
+random subset of it, as with the paper's random masking, and the SRL compute scales
+with p (a Bernoulli mask over the whole minibatch would cost what p = 1 costs).
 """
 
 from __future__ import annotations
@@ -480,21 +485,29 @@ class Trainer:
                   valid=window_valid(traj["done"], self.method.sequence_horizon))
     return data
 
+  def srl_rows(self, minibatch_size: int) -> int:
+    """How many samples of a minibatch the SRL loss sees (data proportion p)."""
+    return max(1, round(float(self.config.srl.data_proportion) * minibatch_size))
+
   def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:
-    """The method's minibatch. Keys equal to the encoder's PPO input get that very
-    array, PvP's other views SlotViews of it (the slot replaced by the privileged part
-    or by zeros), so `_srl_encode` can hand the method features of the PPO forward."""
+    """The method's batch for the minibatch's first len(idx) samples (idx: their rollout
+    indices; encoder_input: the whole minibatch's PPO input). Keys equal to the PPO input
+    get that very array (its first rows when idx is shorter), PvP's other views SlotViews
+    of it (the slot replaced by the privileged part or by zeros), so `_srl_encode` can
+    hand the method features of the PPO forward."""
     horizon = self.method.sequence_horizon
     t, n = idx // num_envs, idx % num_envs
     shared = shared_input_keys(self.method, self.encoder_key)
-    batch = {key: encoder_input for key in self.method.batch_keys if key in shared}
+    rows = idx.shape[0]
+    shared_input = encoder_input if rows == encoder_input.shape[0] else encoder_input[:rows]
+    batch = {key: shared_input for key in self.method.batch_keys if key in shared}
     if self.method.name == "pvp":
       cols = self.pvp_columns
       if "view_full" not in shared:
         batch["view_full"] = SlotView(encoder_input, srl_data["privileged_part"][t, n], cols)
       if "view_masked" not in shared:
         batch["view_masked"] = SlotView(
-            encoder_input, jnp.zeros(idx.shape + (len(cols),), encoder_input.dtype), cols)
+            encoder_input, jnp.zeros((rows, len(cols)), encoder_input.dtype), cols)
     if horizon:
       num_steps = srl_data["done"].shape[0]
       ts = jnp.clip(t[:, None] + jnp.arange(horizon + 1)[None], 0, num_steps - 1)
@@ -508,16 +521,12 @@ class Trainer:
     cfg = self.config.ppo
     batch = jax.tree.map(lambda x: x[idx], samples)
     use_srl = srl_on and self.method is not None
-    k_mask, k_srl = jax.random.split(key)
-    srl_batch = (self._srl_batch(srl_data, _encoder_inputs(batch)[self.encoder_key], idx,
-                                 num_envs) if use_srl else None)
-    keep_prob = float(self.config.srl.data_proportion)
-    # A constant mask at p = 1 lets XLA drop the RNG and the masking from the graph.
-    mask = (jnp.ones(idx.shape) if keep_prob >= 1.0 else
-            jax.random.bernoulli(k_mask, keep_prob, idx.shape).astype(jnp.float32))
+    srl_batch = (self._srl_batch(srl_data, _encoder_inputs(batch)[self.encoder_key],
+                                 idx[:self.srl_rows(idx.shape[0])], num_envs)
+                 if use_srl else None)
     srl_params = learner.srl.params if use_srl else None
     loss_fn = functools.partial(self._loss, srl_extra=learner.srl.extra if use_srl else None,
-                                batch=batch, srl_batch=srl_batch, rng=k_srl, mask=mask)
+                                batch=batch, srl_batch=srl_batch, rng=key)
     (total, (losses, srl_loss, extra, aux)), (grads, srl_grads) = jax.value_and_grad(
         loss_fn, argnums=(0, 1), has_aux=True)(learner.params, srl_params)
     grad_norm = optax.tree.norm(grads)  # inf / nan when any gradient is: skip the update
@@ -549,11 +558,10 @@ class Trainer:
     stats["learner/nonfinite_skips"] = 1.0 - finite.astype(jnp.float32)
     if use_srl:
       stats["srl/loss"] = srl_loss
-      stats["srl/mask_fraction"] = mask.mean()
       stats.update({f"srl/{k}": v for k, v in aux.items()})
     return learner, stats
 
-  def _loss(self, params, srl_params, srl_extra, batch: ppo.PPOBatch, srl_batch, rng, mask):
+  def _loss(self, params, srl_params, srl_extra, batch: ppo.PPOBatch, srl_batch, rng):
     """PPO loss of a minibatch, plus coef * SRL loss unless srl_batch is None (built by
     `_srl_batch` from this `batch`). Returns (total, (ppo losses, srl loss, SRL extra,
     SRL aux)). The target encoder's PPO forward also gives the SlotViews' features."""
@@ -575,19 +583,22 @@ class Trainer:
     extra, aux = None, {}
     srl_loss = jnp.zeros(())
     if srl_batch is not None:
-      encode = self._srl_encode(params[name], [(inputs[name], features[name]),
-                                               *zip(views, view_features)])
+      known = [(inputs[name], features[name]), *zip(views, view_features)]
+      rows = [srl_batch[k] for k in shared_input_keys(self.method, name) if k in srl_batch]
+      if rows and rows[0] is not inputs[name]:   # data proportion < 1: the first rows
+        known.append((rows[0], features[name][:rows[0].shape[0]]))
+      encode = self._srl_encode(params[name], known)
       srl_loss, (extra, aux) = self.method.loss(
-          srl_params, srl_extra, encode, params[name], srl_batch, rng, mask)
+          srl_params, srl_extra, encode, params[name], srl_batch, rng)
       total = total + float(self.config.srl.coef) * srl_loss
     return total, (losses, srl_loss, extra, aux)
 
   def _srl_encode(self, encoder_params, known) -> Callable:
     """The SRL target encoder. On the online params and an input of `known` ((input,
-    features) pairs of the PPO forward: its PPO input and SlotViews of it, the same
-    objects as in `_srl_batch`) it returns those features: the encoder then runs and
-    backpropagates once for both losses instead of once per input. Other calls (other
-    params, other inputs) encode the materialised input."""
+    features) pairs of the PPO forward: its PPO input, or its first rows, and SlotViews
+    of it, the same objects as in `_srl_batch`) it returns those features: the encoder
+    then runs and backpropagates once for both losses instead of once per input. Other
+    calls (other params, other inputs) encode the materialised input."""
     def encode(params, x):
       if params is encoder_params:
         for key, features in known:

@@ -1,5 +1,5 @@
-"""SRL methods: stop-gradient, PvP's zero slot, the interval gate, the data-proportion
-mask, SPR windows, VAE's KL, augmentations."""
+"""SRL methods: stop-gradient, PvP's zero slot, the interval gate, the data proportion,
+SPR windows, VAE's KL, augmentations."""
 
 import dataclasses
 import re
@@ -48,33 +48,25 @@ def test_negative_cosine_stops_gradient():
 
 
 def test_siamese_predictor_normalises_each_view_on_its_own():
-  """The views share one stacked call, but each keeps its own BatchNorm statistics (of
-  its kept samples), as with one call per view; the parameters are shared."""
+  """The views share one stacked call, but each keeps its own BatchNorm statistics, as
+  with one call per view; the parameters are shared."""
   module = SiamesePredictor(16, 8)
   z1, z2 = jax.random.normal(jax.random.PRNGKey(0), (2, 32, 8))
   variables = module.init(jax.random.PRNGKey(1), jnp.stack([z1, z2]))
   shapes = sorted(x.shape for x in jax.tree.leaves(variables["params"]))
   assert shapes == sorted([(8, 16), (16,), (16,), (16, 8), (8,)])  # none per view
-  mask = (jnp.arange(32) % 3 > 0).astype(jnp.float32)
 
   def second_view(first):
-    p, _ = module.apply(variables, jnp.stack([first, z2]), mask, mutable=["batch_stats"])
+    p, _ = module.apply(variables, jnp.stack([first, z2]), mutable=["batch_stats"])
     return p[1]
   np.testing.assert_allclose(second_view(z1), second_view(5.0 * z1 + 3.0), rtol=1e-5, atol=1e-6)
-  # Masked-out samples of a view do not move its statistics.
-  p, _ = module.apply(variables, jnp.stack([z1, z2]), mask, mutable=["batch_stats"])
-  z2_moved = jnp.where(mask[:, None] > 0, z2, 100.0)
-  p_moved, _ = module.apply(variables, jnp.stack([z1, z2_moved]), mask, mutable=["batch_stats"])
-  kept = np.asarray(mask) > 0
-  np.testing.assert_allclose(p[1][kept], p_moved[1][kept], rtol=1e-5, atol=1e-6)
 
 
 def test_pvp_gradient_skips_the_target_branch(pvp_setup):
   method, enc_params, state, batch = pvp_setup
-  mask = jnp.ones(64)
   rng = jax.random.PRNGKey(1)
-  grad = jax.grad(lambda e: method.loss(state.params, state.extra, _encode, e, batch, rng,
-                                        mask)[0])(enc_params)
+  grad = jax.grad(lambda e: method.loss(state.params, state.extra, _encode, e, batch,
+                                        rng)[0])(enc_params)
   z_const = _encode(enc_params, batch["view_full"])
   zm_const = _encode(enc_params, batch["view_masked"])
   module = SiamesePredictor(16, 8)
@@ -87,7 +79,7 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
   def reference(e, detach):
     z, zm = _encode(e, batch["view_full"]), _encode(e, batch["view_masked"])
     (p, pm), _ = module.apply({"params": state.params, **state.extra}, jnp.stack([z, zm]),
-                              mask, mutable=["batch_stats"])
+                              mutable=["batch_stats"])
     tz, tzm = (z_const, zm_const) if detach else (z, zm)
     return 0.5 * jnp.mean(-cosine(p, tzm) - cosine(pm, tz))
 
@@ -99,15 +91,6 @@ def test_pvp_gradient_skips_the_target_branch(pvp_setup):
       jax.tree.leaves(grad), jax.tree.leaves(through))) > 1e-4
 
 
-def test_pvp_loss_ignores_masked_out_samples(pvp_setup):
-  method, enc_params, state, batch = pvp_setup
-  mask = (jnp.arange(64) % 2).astype(jnp.float32)
-  noisy = {k: jnp.where(mask[:, None] > 0, v, 100.0 + v) for k, v in batch.items()}
-  loss = lambda b: method.loss(state.params, state.extra, _encode, enc_params, b,  # noqa: E731
-                               jax.random.PRNGKey(0), mask)[0]
-  np.testing.assert_allclose(loss(batch), loss(noisy), rtol=1e-5)
-
-
 def test_pvp_loss_falls_when_trained_alone(pvp_setup):
   method, enc_params, state, batch = pvp_setup
   params = {"enc": enc_params, "srl": state.params}
@@ -115,7 +98,7 @@ def test_pvp_loss_falls_when_trained_alone(pvp_setup):
 
   def loss_fn(p, extra):
     loss, (extra, _) = method.loss(p["srl"], extra, _encode, p["enc"], batch,
-                                   jax.random.PRNGKey(0), jnp.ones(64))
+                                   jax.random.PRNGKey(0))
     return loss, extra
 
   @jax.jit
@@ -133,7 +116,7 @@ def test_pvp_loss_falls_when_trained_alone(pvp_setup):
   assert losses[-1] >= -1.0 - 1e-4  # 0.5 * (2 negative cosines) is bounded by -1
 
 
-# --- the interval gate, the data-proportion mask and PvP's slot, in the trainer ------
+# --- the interval gate, the data proportion and PvP's slot, in the trainer ----------
 
 @pytest.fixture(scope="module")
 def gated():
@@ -164,11 +147,13 @@ def test_interval_gate_freezes_srl_state_when_off(gated):
   assert float(m2["srl/loss"][0, 0]) == 0.0
 
 
-def test_data_proportion_mask_keeps_about_p(gated):
-  _, _, (m1, _, m3) = gated
-  # 5 epochs x 4 minibatches x 32 samples per on-iteration
-  kept = (float(m1["srl/mask_fraction"][0, 0]) + float(m3["srl/mask_fraction"][0, 0])) / 2
-  assert abs(kept - 0.5) < 0.08, kept
+def test_data_proportion_sets_the_srl_rows(gated):
+  trainer = gated[0]
+  assert trainer.srl_rows(32) == 16   # p = 0.5 of a minibatch of 32 (16 envs x 8 steps / 4)
+  tiny = types.SimpleNamespace(config=tiny_config("pvp"))
+  for p, rows in ((1.0, 32), (0.1, 3), (0.01, 1)):
+    tiny.config.srl.data_proportion = p
+    assert Trainer.srl_rows(tiny, 32) == rows
 
 
 def test_pvp_deployed_input_has_a_zero_slot(gated):
@@ -253,7 +238,7 @@ def test_spr_loss_uses_valid_windows_and_ema_target():
   batch = {"seq_x": seq, "seq_action": jnp.ones((4, 3, 2)),
            "seq_valid": jnp.array([True, True, False, False])}
   loss = lambda b: method.loss(state.params, state.extra, _encode, enc, b,  # noqa: E731
-                               jax.random.PRNGKey(3), jnp.ones(4))[0]
+                               jax.random.PRNGKey(3))[0]
   changed = dict(batch, seq_x=batch["seq_x"].at[2:].add(50.0))
   np.testing.assert_allclose(loss(batch), loss(changed), rtol=1e-5)
   assert float(loss(batch)) > 0.0
@@ -261,7 +246,7 @@ def test_spr_loss_uses_valid_windows_and_ema_target():
   assert float(loss(none_valid)) == 0.0
   aligned = make_method(cfg.srl, matmul_align=8)   # [z; a]: 10 inputs padded to 16
   grads = [jax.grad(lambda p, m=m: m.loss(p, state.extra, _encode, enc, batch,
-                                          jax.random.PRNGKey(3), jnp.ones(4))[0])(state.params)
+                                          jax.random.PRNGKey(3))[0])(state.params)
            for m in (method, aligned)]
   for a, b in zip(*map(jax.tree.leaves, grads)):
     np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
@@ -289,8 +274,8 @@ def test_srl_layers_compute_in_the_networks_dtype(name):
   batch = {k: batch[k] for k in methods["float32"].batch_keys}
 
   def loss(method):
-    return lambda p: method.loss(p, state.extra, _encode, enc, batch, jax.random.PRNGKey(4),
-                                 jnp.ones(32))[0]
+    return lambda p: method.loss(p, state.extra, _encode, enc, batch,
+                                 jax.random.PRNGKey(4))[0]
   f32, bf16 = (loss(methods[d]) for d in ("float32", "bfloat16"))
   np.testing.assert_allclose(bf16(state.params), f32(state.params), rtol=5e-2, atol=2e-2)
 
@@ -329,10 +314,10 @@ def test_vae_reconstructs_the_observation():
   state = method.init(jax.random.PRNGKey(1), SRLDims(6, 8, 2), enc)
   x = jax.random.normal(jax.random.PRNGKey(2), (16, 6))
   loss, (_, aux) = method.loss(state.params, state.extra, _encode, enc, {"x": x},
-                               jax.random.PRNGKey(3), jnp.ones(16))
+                               jax.random.PRNGKey(3))
   np.testing.assert_allclose(loss, aux["recon"] + cfg.srl.vae.beta * aux["kl"], rtol=1e-5)
   loss2, _ = method.loss(state.params, state.extra, _encode, enc, {"x": x + 3.0},
-                         jax.random.PRNGKey(3), jnp.ones(16))
+                         jax.random.PRNGKey(3))
   assert float(loss2) > float(loss)
 
 
@@ -351,8 +336,9 @@ def test_augmentations():
 @pytest.mark.parametrize("align,dtype,tol", [(1, "float32", 1e-5), (8, "float32", 1e-5),
                                              (8, "bfloat16", 3e-2)])
 def test_encoder_views_reuse_the_first_layer_product(align, dtype, tol):
-  """encode_with_views: the features of slot views of x, computed from x's first-layer
-  product, and their gradients equal `encode` of the materialised views."""
+  """encode_with_views: the features of slot views of x (or of its first rows), computed
+  from x's first-layer product, and their gradients equal `encode` of the materialised
+  views."""
   net = ActorCritic(actor_dim=13, critic_dim=13, action_dim=2, policy_encoder_sizes=(16, 12, 8),
                     compute_dtype=dtype, matmul_align=align)
   params = net.init(jax.random.PRNGKey(0))["policy_encoder"]
@@ -360,19 +346,21 @@ def test_encoder_views_reuse_the_first_layer_product(align, dtype, tol):
   x = jax.random.normal(k[0], (32, 13))
   views = (SlotView(x, jax.random.normal(k[1], (32, 3)), (10, 11, 12)),  # trailing slot
            SlotView(x, jnp.zeros((32, 3)), (2, 3, 4)),                    # zeroed slot
-           SlotView(x, jax.random.normal(k[2], (32, 2)), (7, 1)))         # scattered
+           SlotView(x, jax.random.normal(k[2], (32, 2)), (7, 1)),         # scattered
+           SlotView(x, jax.random.normal(k[4], (20, 3)), (10, 11, 12)))   # first 20 rows
   full = views[2].materialize()
   np.testing.assert_array_equal(full[:, [7, 1]], views[2].values)
   np.testing.assert_array_equal(np.delete(full, [1, 7], axis=1), np.delete(x, [1, 7], axis=1))
-  weights = jax.random.normal(k[3], (4, 32, 8))
+  np.testing.assert_array_equal(views[3].materialize()[:, :10], x[:20, :10])
+  weights = jax.random.normal(k[3], (4 * 32 + 20, 8))
 
   def fused(p):
     z, zs = net.encode_with_views("policy_encoder", p, x, views)
-    return jnp.stack([z, *zs])
+    return jnp.concatenate([z, *zs])
 
   def plain(p):
-    return jnp.stack([net.encode("policy_encoder", p, v) for v in
-                      (x, *(v.materialize() for v in views))])
+    return jnp.concatenate([net.encode("policy_encoder", p, v) for v in
+                            (x, *(v.materialize() for v in views))])
 
   scale = float(jnp.abs(plain(params)).max())
   np.testing.assert_allclose(fused(params), plain(params), rtol=tol, atol=tol * scale)
@@ -381,15 +369,18 @@ def test_encoder_views_reuse_the_first_layer_product(align, dtype, tol):
     np.testing.assert_allclose(a, b, rtol=tol, atol=tol * float(jnp.abs(b).max()))
 
 
-@pytest.mark.parametrize("target,next_step", [("policy", False), ("policy", True),
-                                              ("value", False), ("value", True)])
-def test_pvp_views_and_loss_in_the_trainer(target, next_step):
+@pytest.mark.parametrize("target,next_step,proportion", [
+    ("policy", False, 1.0), ("policy", True, 1.0), ("value", False, 1.0), ("value", True, 1.0),
+    ("policy", False, 0.5), ("value", False, 0.5)])
+def test_pvp_views_and_loss_in_the_trainer(target, next_step, proportion):
   """The views pair the privileged part by term name (s_t or s_{t+1}); only that part is
-  stored per rollout, the views are the PPO input or SlotViews of it, and the trainer's
-  loss and gradients equal PPO + coef * PvP on the materialised views (in float32, to
+  stored per rollout, the views are the PPO input (its first rows with a data proportion
+  < 1) or SlotViews of it, and the trainer's loss and gradients equal PPO + coef * PvP on
+  the materialised views of the minibatch's first round(p B) samples (in float32, to
   1e-5; the views' bf16 rounding is test_encoder_views_reuse_the_first_layer_product's)."""
   cfg = tiny_config("pvp")
   cfg.network.compute_dtype = "float32"
+  cfg.srl.data_proportion = proportion
   cfg.srl.target_encoder = target
   cfg.srl.pvp.next_step_privileged = next_step
   trainer = make_trainer(cfg)
@@ -432,34 +423,36 @@ def test_pvp_views_and_loss_in_the_trainer(target, next_step):
       advantage=jax.random.normal(k[4], (size,)), target=jnp.ones(size))
   idx = jax.random.permutation(k[5], size)[:8]
   batch = jax.tree.map(lambda x: x[idx], samples)
-  srl_batch = trainer._srl_batch(data, training._encoder_inputs(batch)[key], idx, num_envs)
   ppo_input = training._encoder_inputs(batch)[key]
+  rows = trainer.srl_rows(8)
+  assert rows == round(8 * proportion)
+  srl_batch = trainer._srl_batch(data, ppo_input, idx[:rows], num_envs)
+  shared_input = None
   for name in shared_input_keys(trainer.method, key):
     if name in srl_batch:
-      assert srl_batch[name] is ppo_input
+      shared_input = srl_batch[name]
+      assert shared_input is ppo_input if rows == 8 else shared_input.shape[0] == rows
   for name in ("view_full", "view_masked"):
-    if srl_batch[name] is not ppo_input:
+    if srl_batch[name] is not shared_input:
       assert isinstance(srl_batch[name], SlotView) and srl_batch[name].x is ppo_input
-  np.testing.assert_allclose(_materialized(srl_batch["view_full"]), flat(full)[idx])
-  np.testing.assert_allclose(_materialized(srl_batch["view_masked"]), flat(masked)[idx])
+  np.testing.assert_allclose(_materialized(srl_batch["view_full"]), flat(full)[idx[:rows]])
+  np.testing.assert_allclose(_materialized(srl_batch["view_masked"]), flat(masked)[idx[:rows]])
 
   learner = trainer._init_learner(jax.random.PRNGKey(1))
   extra = learner.srl.extra
   rng = jax.random.PRNGKey(2)
-  mask = (jnp.arange(8) % 4 > 0).astype(jnp.float32)
   coef = float(trainer.config.srl.coef)
 
   def shared(params, srl_params):
     total, (_, srl_loss, _, _) = trainer._loss(params, srl_params, extra, batch, srl_batch,
-                                               rng, mask)
+                                               rng)
     return total, srl_loss
 
   def direct(params, srl_params):
-    ppo_total = trainer._loss(params, None, None, batch, None, rng, mask)[0]
-    views = {"view_full": flat(full)[idx], "view_masked": flat(masked)[idx]}
+    ppo_total = trainer._loss(params, None, None, batch, None, rng)[0]
+    views = {"view_full": flat(full)[idx[:rows]], "view_masked": flat(masked)[idx[:rows]]}
     encode = lambda p, x: trainer.net.encode(key, p, x)  # noqa: E731
-    srl_loss = trainer.method.loss(srl_params, extra, encode, params[key], views, rng,
-                                   mask)[0]
+    srl_loss = trainer.method.loss(srl_params, extra, encode, params[key], views, rng)[0]
     return ppo_total + coef * srl_loss, srl_loss
 
   results = [jax.value_and_grad(f, argnums=(0, 1), has_aux=True)(learner.params,

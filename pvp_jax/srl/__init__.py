@@ -2,13 +2,13 @@
 
 Every method is an `SRLMethod`:
   state = method.init(rng, dims, encoder_params)              -> SRLState(params, extra)
-  loss, (extra, aux) = method.loss(params, extra, encode, encoder_params, batch, rng, mask)
+  loss, (extra, aux) = method.loss(params, extra, encode, encoder_params, batch, rng)
   extra = method.post_update(extra, params, encoder_params)  (after each applied step)
 `params` are trained by gradient together with the encoder; `extra` is state that is
 not (BatchNorm statistics, EMA targets). `encode(encoder_params, x) -> z` is the
 target encoder (policy or value) whose parameters the SRL gradient also moves; x is an
-array or a `SlotView`. `mask` [B] is the data-proportion Bernoulli mask: the loss is a
-mean over kept samples.
+array or a `SlotView`. The batch holds the samples the SRL loss sees: with data
+proportion p < 1 a random p of the minibatch (see training), so its cost scales with p.
 
 Batch keys a method reads (the trainer builds only what `method.batch_keys` names; a
 key whose value is the encoder's PPO input holds that very array, a PvP view that differs
@@ -35,15 +35,20 @@ from flax import struct
 
 @struct.dataclass
 class SlotView:
-  """`x` with its columns `cols` replaced by `values` [..., len(cols)], unmaterialised:
-  an encoder can then get the view's first-layer product from x's (see
-  networks.MLP), and the trainer can tell the view by identity."""
+  """The first len(values) rows of `x` with their columns `cols` replaced by `values`
+  [rows, len(cols)], unmaterialised: an encoder can then get the view's first-layer
+  product from x's (see networks.MLP), and the trainer can tell the view by identity."""
   x: jax.Array
   values: jax.Array
   cols: tuple[int, ...] = struct.field(pytree_node=False)
 
+  @property
+  def rows(self) -> int:
+    return self.values.shape[0]
+
   def materialize(self) -> jax.Array:
-    return self.x.at[..., np.asarray(self.cols)].set(self.values.astype(self.x.dtype))
+    x = self.x[:self.rows]
+    return x.at[..., np.asarray(self.cols)].set(self.values.astype(x.dtype))
 
 
 EncodeFn = Callable[[Any, jax.Array | SlotView], jax.Array]
@@ -73,7 +78,7 @@ class SRLMethod:
     raise NotImplementedError
 
   def loss(self, params, extra, encode: EncodeFn, encoder_params, batch: dict,
-           rng: jax.Array, mask: jax.Array) -> tuple[jax.Array, tuple[Any, dict]]:
+           rng: jax.Array) -> tuple[jax.Array, tuple[Any, dict]]:
     raise NotImplementedError
 
   def post_update(self, extra, params, encoder_params):

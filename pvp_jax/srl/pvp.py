@@ -42,8 +42,7 @@ class PvP(SRLMethod):
   def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
     return init_predictor(rng, self.hidden, dims.feature_dim)
 
-  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+  def loss(self, params, extra, encode, encoder_params, batch, rng):
     z = encode(encoder_params, batch["view_full"])
     z_masked = encode(encoder_params, batch["view_masked"])
-    return siamese_loss(self.hidden, self.scale, params, extra, z, z_masked, mask,
-                        self.dtype)
+    return siamese_loss(self.hidden, self.scale, params, extra, z, z_masked, self.dtype)

@@ -10,19 +10,18 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState
 from pvp_jax.srl.augmentations import make_augmentation
 
 
 class _BatchNorm(nn.Module):
-  """Train-mode BatchNorm over the kept samples of this minibatch (mask positional, for
-  nn.vmap); flax computes the statistics in float32 for any dtype."""
+  """Train-mode BatchNorm over the batch (flax computes the statistics in float32 for
+  any dtype); a module of its own for nn.vmap, which also names its parameters."""
   dtype: Any = jnp.float32
 
   @nn.compact
-  def __call__(self, h, mask):
-    return nn.BatchNorm(use_running_average=False, momentum=0.9, dtype=self.dtype)(
-        h, mask=None if mask is None else mask[:, None])
+  def __call__(self, h):
+    return nn.BatchNorm(use_running_average=False, momentum=0.9, dtype=self.dtype)(h)
 
 
 class SiamesePredictor(nn.Module):
@@ -35,11 +34,11 @@ class SiamesePredictor(nn.Module):
   dtype: Any = jnp.float32
 
   @nn.compact
-  def __call__(self, z, mask=None):
+  def __call__(self, z):
     h = nn.Dense(self.hidden, use_bias=False, dtype=self.dtype)(z)
-    per_view = nn.vmap(_BatchNorm, in_axes=(0, None), variable_axes={"params": None,
-                       "batch_stats": 0}, split_rngs={"params": False})
-    p = nn.Dense(self.out, dtype=self.dtype)(nn.relu(per_view(self.dtype)(h, mask)))
+    per_view = nn.vmap(_BatchNorm, variable_axes={"params": None, "batch_stats": 0},
+                       split_rngs={"params": False})
+    p = nn.Dense(self.out, dtype=self.dtype)(nn.relu(per_view(self.dtype)(h)))
     return p.astype(jnp.float32)
 
 
@@ -57,15 +56,14 @@ def init_predictor(rng, hidden: int, feature_dim: int) -> SRLState:
   return SRLState(params=variables["params"], extra={"batch_stats": variables["batch_stats"]})
 
 
-def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, mask,
-                 dtype=jnp.float32):
-  """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over kept samples."""
+def siamese_loss(hidden: int, scale: float, params, extra, z1, z2, dtype=jnp.float32):
+  """scale * [D(p1, sg(z2)) + D(p2, sg(z1))] averaged over the samples."""
   z = jnp.stack([z1, z2])
   module = SiamesePredictor(hidden, z1.shape[-1], dtype)
-  p, updates = module.apply({"params": params, **extra}, z, mask, mutable=["batch_stats"])
-  per_sample = negative_cosine(p, z[::-1]).sum(axis=0)
-  loss = scale * masked_mean(per_sample, mask)
-  cos = -0.5 * masked_mean(per_sample, mask)
+  p, updates = module.apply({"params": params, **extra}, z, mutable=["batch_stats"])
+  mean_negative_cosines = negative_cosine(p, z[::-1]).sum(axis=0).mean()
+  loss = scale * mean_negative_cosines
+  cos = -0.5 * mean_negative_cosines
   return loss, ({"batch_stats": updates["batch_stats"]}, {"cosine": cos})
 
 
@@ -82,9 +80,9 @@ class SimSiam(SRLMethod):
   def init(self, rng, dims: SRLDims, encoder_params) -> SRLState:
     return init_predictor(rng, self.hidden, dims.feature_dim)
 
-  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+  def loss(self, params, extra, encode, encoder_params, batch, rng):
     k1, k2 = jax.random.split(rng)
     x = batch["x"]
     z1 = encode(encoder_params, self.augment[0](k1, x))
     z2 = encode(encoder_params, self.augment[1](k2, x))
-    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, mask, self.dtype)
+    return siamese_loss(self.hidden, self.scale, params, extra, z1, z2, self.dtype)

@@ -118,7 +118,7 @@ class SPR(SRLMethod):
     extra = {"target_encoder": encoder_params, "target_projector": params["projector"]}
     return SRLState(params=params, extra=jax.tree.map(jnp.array, extra))
 
-  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+  def loss(self, params, extra, encode, encoder_params, batch, rng):
     seq_x, seq_a = batch["seq_x"], batch["seq_action"]
     num_samples, horizon = seq_a.shape[:2]
     k_online, k_target = jax.random.split(rng)
@@ -138,9 +138,8 @@ class SPR(SRLMethod):
     target = jax.lax.stop_gradient(target).reshape(y.shape)
     per_sample = jnp.sum((_normalize(y) - _normalize(target)) ** 2, axis=-1)   # [B, K]
     per_sample = per_sample.mean(-1) if self.average else per_sample.sum(-1)
-    keep = mask * batch["seq_valid"].astype(mask.dtype)
-    aux = {"valid_fraction": jnp.mean(batch["seq_valid"].astype(jnp.float32))}
-    return masked_mean(per_sample, keep), (extra, aux)
+    valid = batch["seq_valid"].astype(jnp.float32)
+    return masked_mean(per_sample, valid), (extra, {"valid_fraction": valid.mean()})
 
   def post_update(self, extra, params, encoder_params):
     ema = lambda t, o: self.tau * t + (1.0 - self.tau) * o  # noqa: E731

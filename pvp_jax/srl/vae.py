@@ -13,7 +13,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from pvp_jax.srl import SRLDims, SRLMethod, SRLState, masked_mean
+from pvp_jax.srl import SRLDims, SRLMethod, SRLState
 
 
 def gaussian_kl_to_standard(mu: jax.Array, logvar: jax.Array) -> jax.Array:
@@ -67,12 +67,12 @@ class VAE(SRLMethod):
     params = module.init(rng, jnp.zeros((1, dims.feature_dim)), jnp.zeros((1, self.latent_dim)))
     return SRLState(params=params, extra={})
 
-  def loss(self, params, extra, encode, encoder_params, batch, rng, mask):
+  def loss(self, params, extra, encode, encoder_params, batch, rng):
     x = batch["x"]
     features = encode(encoder_params, x)
     eps = jax.random.normal(rng, features.shape[:-1] + (self.latent_dim,))
     recon, mu, logvar = self._module(x.shape[-1]).apply(params, features, eps)
     recon_loss = jnp.mean((recon - jax.lax.stop_gradient(x)) ** 2, axis=-1)
     kl = gaussian_kl_to_standard(mu, logvar) / self.latent_dim
-    loss = masked_mean(recon_loss + self.beta * kl, mask)
-    return loss, (extra, {"recon": masked_mean(recon_loss, mask), "kl": masked_mean(kl, mask)})
+    loss = jnp.mean(recon_loss + self.beta * kl)
+    return loss, (extra, {"recon": recon_loss.mean(), "kl": kl.mean()})
