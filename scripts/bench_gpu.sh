@@ -11,6 +11,7 @@
 #   OUT=results bash scripts/bench_gpu.sh methods  # Oli 4096: training per method
 #   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: physics TF32 vs f32, training per method f32 vs bf16
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP (PL_METHOD) curves, f32 vs bf16, 4 seeds
+#   OUT=results bash scripts/bench_gpu.sh proportion_learning  # Oli PvP curves on Warp, p = 1 vs PL_PROPORTION
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -99,6 +100,23 @@ train_run() {  # run_dir seconds args...: the training CLI with args into run_di
   else set -- --workdir "$run" "$@"; fi
   timeout "$limit" python3 -m pvp_jax.train --no_progress "$@" 2>&1 \
     | grep -v -E "$NOISE" | tail -5
+}
+learning_runs() {  # key values...: one training CLI run of PPO + SRL (PL_METHOD, default
+  # pvp) on Oli velocity per value of config key `key`, PL_SEEDS (4) seeds vmapped of
+  # N_SEED_ENVS (1024) envs each, physics PL_PHYSICS (KEY=VALUE, default MJX-JAX), TRAIN_S
+  # s each; RESUME=1 continues them on the same warm machine. Each run's per-seed metrics
+  # and configs come back in $OUT/<method>_<value>/ (compare them with `python -m
+  # pvp_jax.plot`).
+  local key=$1 method=${PL_METHOD:-pvp} value run
+  shift
+  for value in "$@"; do
+    run=/tmp/learning_${method}_$value
+    train_run $run ${TRAIN_S:-270} --config $OLI --config.${PL_PHYSICS:-$P.impl=jax} \
+      --config.srl.method=$method --config.num_seeds=${PL_SEEDS:-4} \
+      --config.num_envs=${N_SEED_ENVS:-1024} --config.$key=$value --config.log.tensorboard=False \
+      --config.checkpoint.every=50 --config.checkpoint.keep=1
+    mkdir -p "$out/${method}_$value" && cp $run/*.json $run/metrics.jsonl "$out/${method}_$value/"
+  done
 }
 policy_run() {  # name config n_envs n_seeds [KEY=VALUE ...]: TRAIN_S s of the training CLI
   # with PPO+PvP on config, the overrides and TRAIN_ARGS (--config.KEY=VALUE ...) on top
@@ -283,20 +301,14 @@ case "${1:-levers}" in
       --methods ${PRECISION_METHODS:-none,pvp,simsiam,vae} --skip env,rollout,physics,update \
       --variant "float32 network.compute_dtype=float32" --variant "bf16"
     ;;
-  precision_learning)  # learning curves of float32 against bfloat16 networks: PPO + SRL
-    # (PL_METHOD, default pvp) on Oli velocity, one training CLI run per precision with 4
-    # seeds vmapped (N_SEED_ENVS envs each), TRAIN_S s each; RESUME=1 continues both on the
-    # same warm machine. Each run's per-seed metrics and configs come back in
-    # $OUT/<method>_<dtype>/ (compare them with `python -m pvp_jax.plot`).
-    method=${PL_METHOD:-pvp}
-    for dtype in float32 bfloat16; do
-      run=/tmp/precision_${method}_$dtype
-      train_run $run ${TRAIN_S:-270} --config $OLI --config.$P.impl=jax --config.srl.method=$method \
-        --config.num_seeds=4 --config.num_envs=${N_SEED_ENVS:-1024} \
-        --config.network.compute_dtype=$dtype --config.log.tensorboard=False \
-        --config.checkpoint.every=50 --config.checkpoint.keep=1
-      mkdir -p "$out/${method}_$dtype" && cp $run/*.json $run/metrics.jsonl "$out/${method}_$dtype/"
-    done
+  precision_learning)  # learning curves of float32 against bfloat16 networks, MJX-JAX,
+    # 4 seeds of N_SEED_ENVS (1024) envs
+    learning_runs network.compute_dtype float32 bfloat16
+    ;;
+  proportion_learning)  # learning curves at data proportion 1 against PL_PROPORTION (0.25),
+    # on MuJoCo Warp (warp-lang unpacked, as for oli_warp), 2 seeds of 4096 envs
+    PL_PHYSICS=${PL_PHYSICS:-$P.impl=warp} PL_SEEDS=${PL_SEEDS:-2} N_SEED_ENVS=${N_SEED_ENVS:-4096} \
+      learning_runs srl.data_proportion 1.0 ${PL_PROPORTION:-0.25}
     ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
     # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the
@@ -331,5 +343,5 @@ case "${1:-levers}" in
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
+       "precision_learning | proportion_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac
