@@ -584,9 +584,9 @@ class Trainer:
     srl_loss = jnp.zeros(())
     if srl_batch is not None:
       known = [(inputs[name], features[name]), *zip(views, view_features)]
-      rows = [srl_batch[k] for k in shared_input_keys(self.method, name) if k in srl_batch]
-      if rows and rows[0] is not inputs[name]:   # data proportion < 1: the first rows
-        known.append((rows[0], features[name][:rows[0].shape[0]]))
+      shared = [srl_batch[k] for k in shared_input_keys(self.method, name) if k in srl_batch]
+      if shared and shared[0] is not inputs[name]:   # data proportion < 1: its first rows
+        known.append((shared[0], features[name][:shared[0].shape[0]]))
       encode = self._srl_encode(params[name], known)
       srl_loss, (extra, aux) = self.method.loss(
           srl_params, srl_extra, encode, params[name], srl_batch, rng)
