@@ -176,14 +176,16 @@ def resolve_jacobian(name: str, backend: str) -> mujoco.mjtJacobian:
   return PHYSICS_JACOBIANS[name]
 
 
-def resolve_impl(name: str, backend: str, warp: bool) -> str:
-  """physics.impl -> 'jax' or 'warp'. 'auto' is MuJoCo Warp on a GPU (Oli training
+def resolve_impl(name: str, backend: str, warp: bool, num_devices: int = 1) -> str:
+  """physics.impl -> 'jax' or 'warp'. 'auto' is MuJoCo Warp on one GPU (Oli training
   2.8x, G1 4.9x MJX-JAX's env steps/s, docs/benchmarks.md) and MJX-JAX elsewhere: on a
-  CPU Warp matches it but runs 10x slower. A GPU without warp-lang falls back with a
-  notice (warp-lang is a dependency, so that is a broken install)."""
+  CPU Warp matches it but runs 10x slower, and over several devices Warp's contact pool
+  (one array for the whole batch) does not shard (the trainer passes its device count).
+  A GPU without warp-lang falls back with a notice (warp-lang is a dependency, so that
+  is a broken install)."""
   if name != "auto":
     return name
-  if backend != "gpu":
+  if backend != "gpu" or num_devices > 1:
     return "jax"
   if not warp:
     print("[pvp_jax] physics.impl='auto': warp-lang does not load, so MJX-JAX runs "

@@ -750,8 +750,11 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   if env is None:
     overrides = config.env.overrides
     overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)
-    if num_devices > 1 and overrides.get("physics", {}).get("impl") == "auto":
-      overrides["physics"] = {**overrides["physics"], "impl": "jax"}  # Warp's pool does not shard
+    if overrides.get("physics", {}).get("impl") == "auto":   # it depends on num_devices too
+      from envs import velocity  # noqa: PLC0415
+      impl = velocity.resolve_impl("auto", jax.default_backend(), velocity.warp_installed(),
+                                   num_devices)
+      overrides["physics"] = {**overrides["physics"], "impl": impl}
     env = env_registry.make(config.env.name, **overrides)
   episode_length = int(config.env.episode_length)
   if episode_length == -1:

@@ -698,8 +698,10 @@ def test_warp_buffers_bound_the_pairs_contacts():
   assert velocity.warp_buffer_sizes(oli.mj_model, cfg) == (5, 7)
 
 
-def test_auto_impl_is_warp_on_a_gpu_only(capsys):
+def test_auto_impl_is_warp_on_one_gpu_only(capsys):
   assert velocity.resolve_impl("auto", "gpu", warp=True) == "warp"
+  assert velocity.resolve_impl("auto", "gpu", warp=True, num_devices=2) == "jax"
+  assert velocity.resolve_impl("warp", "gpu", warp=True, num_devices=2) == "warp"  # refused later
   assert velocity.resolve_impl("auto", "cpu", warp=True) == "jax"
   assert velocity.resolve_impl("jax", "gpu", warp=True) == "jax"
   assert velocity.resolve_impl("warp", "cpu", warp=True) == "warp"
