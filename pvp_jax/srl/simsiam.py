@@ -16,7 +16,8 @@ from pvp_jax.srl.augmentations import make_augmentation
 
 class _BatchNorm(nn.Module):
   """Train-mode BatchNorm over the batch (flax computes the statistics in float32 for
-  any dtype); a module of its own for nn.vmap, which also names its parameters."""
+  any dtype). A module of its own so that the parameters keep the path of saved runs
+  (Vmap_BatchNorm_0/BatchNorm_0), which nn.vmap of nn.BatchNorm itself would rename."""
   dtype: Any = jnp.float32
 
   @nn.compact
