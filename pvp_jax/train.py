@@ -5,9 +5,9 @@
     python -m pvp_jax.train --resume runs/vel       # continue a stopped or killed run
 
 The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
-The workdir receives `config.json` (the resolved config), `run_info.json` (package
-version, git commit, devices), `metrics.jsonl`, TensorBoard events, `checkpoints/` and
-`policy.msgpack`: the deterministic policy of seed 0 (actor + normaliser + config, a few
+The workdir receives `config.json` (the resolved config; physics.impl 'auto' as the
+backend it chose), `run_info.json` (package version, git commit, devices),
+`metrics.jsonl`, TensorBoard events, `checkpoints/` and `policy.msgpack`: the deterministic policy of seed 0 (actor + normaliser + config, a few
 MB at most; `pvp_jax.policy.load_policy`, `python -m pvp_jax.evaluate`), rewritten with
 every checkpoint and at the end.
 """
@@ -15,6 +15,7 @@ every checkpoint and at the end.
 from __future__ import annotations
 
 import contextlib
+import copy
 import importlib.util
 import json
 import pathlib
@@ -148,6 +149,23 @@ def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
   return state, int(meta["iteration"])
 
 
+def with_resolved_physics(config: ml_collections.ConfigDict,
+                          trainer) -> ml_collections.ConfigDict:
+  """`config` with env.overrides.physics.impl 'auto' replaced by the backend it resolved
+  to, so that config.json says what ran and --resume continues on the same physics
+  ('auto' depends on the machine and the device count)."""
+  from pvp_jax.training import physics_impl  # noqa: PLC0415
+
+  physics = config.env.overrides.get("physics")
+  impl = physics_impl(trainer.env)
+  if impl is None or physics is None or physics.get("impl") != "auto":
+    return config
+  config = copy.deepcopy(config)
+  with config.unlocked():
+    config.env.overrides.physics.impl = impl
+  return config
+
+
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
@@ -158,6 +176,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   trainer = make_trainer(config)
+  config = with_resolved_physics(config, trainer)
   checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
   state, start = start_state(trainer, checkpointer, int(config.seed), resume)
   if resume:

@@ -264,10 +264,13 @@ def test_sweep_bad_point_fails_before_any_run(tmp_path, capsys):
 def test_smoke_run_on_oli_velocity(tmp_path):
   config = train.load_config(str(ROOT / "experiments" / "velocity.py"),
                              {"smoke": True, "srl.method": "pvp"})
+  assert config.env.overrides.physics.impl == "auto"
   last = train.run(config, tmp_path, progress=False)
   assert len(read_metrics(tmp_path)) == 2
   assert "env/reward/tracking_lin_vel" in last and "srl/loss" in last
   assert train.has_checkpoint(tmp_path)
+  # 'auto' is saved as the backend it chose, so --resume continues on the same physics
+  assert train.saved_config(tmp_path).env.overrides.physics.impl == "jax"   # on a CPU
 
 
 def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
