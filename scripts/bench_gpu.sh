@@ -12,6 +12,7 @@
 #   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: physics TF32 vs f32, training per method f32 vs bf16
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP (PL_METHOD) curves, f32 vs bf16, 4 seeds
 #   OUT=results bash scripts/bench_gpu.sh proportion_learning  # Oli PvP curves on Warp, p = 1 vs PL_PROPORTION
+#   OUT=results bash scripts/bench_gpu.sh proportion_costs  # Oli on Warp: SimSiam, VAE at PL_PROPORTION vs p = 1
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -310,6 +311,13 @@ case "${1:-levers}" in
     PL_PHYSICS=${PL_PHYSICS:-$P.impl=warp} PL_SEEDS=${PL_SEEDS:-2} N_SEED_ENVS=${N_SEED_ENVS:-4096} \
       learning_runs srl.data_proportion 1.0 ${PL_PROPORTION:-0.25}
     ;;
+  proportion_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) at
+    # data proportion PL_PROPORTION (0.15) against p = 1, Oli 4096, OLI_WARP_METHODS
+    # (default none,simsiam,vae): the cost side of proportion_learning
+    bench oli_warp_proportion ${OLI_WARP_S:-500} --config $OLI --set $P.impl=warp \
+      --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,simsiam,vae} \
+      --skip env,rollout,physics,update --variant "p${PL_PROPORTION:-0.15} srl.data_proportion=${PL_PROPORTION:-0.15}" --variant p1
+    ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
     # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the
     # baseline of `warp`. warp-lang (79 MB packed) is over one call's carry; its part a
@@ -343,5 +351,5 @@ case "${1:-levers}" in
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | proportion_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
+       "precision_learning | proportion_learning | proportion_costs | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac
