@@ -7,9 +7,10 @@
 The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
 The workdir receives `config.json` (the resolved config; physics.impl 'auto' as the
 backend it chose), `run_info.json` (package version, git commit, devices),
-`metrics.jsonl`, TensorBoard events, `checkpoints/` and `policy.msgpack`: the deterministic policy of seed 0 (actor + normaliser + config, a few
-MB at most; `pvp_jax.policy.load_policy`, `python -m pvp_jax.evaluate`), rewritten with
-every checkpoint and at the end.
+`metrics.jsonl`, TensorBoard events, `checkpoints/` and `policy.msgpack`: the
+deterministic policy of seed 0 (actor + normaliser + config, a few MB at most;
+`pvp_jax.policy.load_policy`, `python -m pvp_jax.evaluate`), rewritten with every
+checkpoint and at the end.
 """
 
 from __future__ import annotations
