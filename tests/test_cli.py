@@ -13,6 +13,7 @@ import jax
 import numpy as np
 import pytest
 
+from envs import velocity
 from pvp_jax import config as config_lib
 from pvp_jax import plot, sweep, train
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
@@ -269,8 +270,11 @@ def test_smoke_run_on_oli_velocity(tmp_path):
   assert len(read_metrics(tmp_path)) == 2
   assert "env/reward/tracking_lin_vel" in last and "srl/loss" in last
   assert train.has_checkpoint(tmp_path)
-  # 'auto' is saved as the backend it chose, so --resume continues on the same physics
-  assert train.saved_config(tmp_path).env.overrides.physics.impl == "jax"   # on a CPU
+  # 'auto' is saved as the backend it chose (MJX-JAX on a CPU), so --resume continues on
+  # the same physics
+  chosen = velocity.resolve_impl("auto", jax.default_backend(), velocity.warp_installed(),
+                                 jax.local_device_count())
+  assert train.saved_config(tmp_path).env.overrides.physics.impl == chosen != "auto"
 
 
 def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
