@@ -13,6 +13,7 @@
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP (PL_METHOD) curves, f32 vs bf16, 4 seeds
 #   OUT=results bash scripts/bench_gpu.sh proportion_learning  # Oli PvP curves on Warp, p = 1 vs PL_PROPORTION
 #   OUT=results bash scripts/bench_gpu.sh proportion_costs  # Oli on Warp: SimSiam, VAE at PL_PROPORTION vs p = 1
+#   OUT=results bash scripts/bench_gpu.sh srl_profile  # Oli 4096: PPO, VAE update-only traces at p = 1, PL_PROPORTION
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -318,6 +319,16 @@ case "${1:-levers}" in
       --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,simsiam,vae} \
       --skip env,rollout,physics,update --variant "p${PL_PROPORTION:-0.15} srl.data_proportion=${PL_PROPORTION:-0.15}" --variant p1
     ;;
+  srl_profile)  # where an SRL method's fixed cost goes (the part of its learner time that
+    # does not shrink with the data proportion p): update-only rows with trace summaries of
+    # PPO and PROFILE_METHOD (default vae) at p = 1, then PROFILE_METHOD at PL_PROPORTION
+    # (0.15). Learner only, so MJX-JAX: it runs in the first call of a Warp plan
+    bench srl_update_p1 ${SRL_S:-220} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
+      --methods none,${PROFILE_METHOD:-vae} --skip env,rollout,physics,train --profile /tmp/traces_p1
+    bench srl_update_p ${SRL_S:-220} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
+      --methods ${PROFILE_METHOD:-vae} --skip env,rollout,physics,train --profile /tmp/traces_p \
+      --set srl.data_proportion=${PL_PROPORTION:-0.15}
+    ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
     # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the
     # baseline of `warp`. warp-lang (79 MB packed) is over one call's carry; its part a
@@ -351,5 +362,5 @@ case "${1:-levers}" in
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | proportion_learning | proportion_costs | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
+       "precision_learning | proportion_learning | proportion_costs | srl_profile | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac
