@@ -85,7 +85,8 @@ def default_config() -> ml_collections.ConfigDict:
   c.srl.method = "none"
   c.srl.coef = config_dict.placeholder(float)  # lambda; unset: the method's paper value
   c.srl.interval = 1            # T: SRL on in iterations where iteration % T == 0
-  c.srl.data_proportion = 1.0   # p: the SRL loss sees a random p of each minibatch
+  c.srl.data_proportion = 1.0   # p: the SRL loss sees a random p of each minibatch (a
+                                # multiple of 128 rows: Trainer.srl_rows)
   c.srl.target_encoder = "policy"
   c.srl.augment = ml_collections.ConfigDict()
   c.srl.augment.mask_prob = 0.1

@@ -52,6 +52,8 @@ from pvp_jax.srl import SlotView, SRLDims, SRLMethod, SRLState, make_method
 from pvp_jax.srl.pvp import privileged_indices
 from pvp_jax.srl.spr import window_valid
 
+SRL_ROW_ALIGN = 128   # the SRL rows of a minibatch are a multiple of it (Trainer.srl_rows)
+
 
 
 # --------------------------------------------------------------------------- state
@@ -486,8 +488,17 @@ class Trainer:
     return data
 
   def srl_rows(self, minibatch_size: int) -> int:
-    """How many samples of a minibatch the SRL loss sees (data proportion p)."""
-    return max(1, round(float(self.config.srl.data_proportion) * minibatch_size))
+    """How many samples of a minibatch the SRL loss sees (data proportion p): p B rounded
+    to a multiple of SRL_ROW_ALIGN where the minibatch has that many. The rows are the
+    contracting dimension of the SRL layers' weight gradients, and GPU GEMMs slow down
+    when it is not a multiple of their tile: SimSiam's learner part at p = 0.15 of an
+    Oli minibatch took 15.2 ms an iteration on 4915 rows, 9.0 on 4920 and 5.8 on 4992
+    (H100, docs/benchmarks.md)."""
+    p = float(self.config.srl.data_proportion)
+    if p >= 1.0 or minibatch_size < SRL_ROW_ALIGN:
+      return max(1, round(p * minibatch_size))
+    aligned = round(p * minibatch_size / SRL_ROW_ALIGN) * SRL_ROW_ALIGN
+    return min(max(aligned, SRL_ROW_ALIGN), minibatch_size)
 
   def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:
     """The method's batch for the minibatch's first len(idx) samples (idx: their rollout

@@ -19,7 +19,7 @@ from pvp_jax.srl import augmentations as aug
 from pvp_jax.srl.simsiam import SiamesePredictor, negative_cosine
 from pvp_jax.srl.spr import OnlinePredictor, Projector, project_predict, window_valid
 from pvp_jax.srl.vae import gaussian_kl_to_standard
-from pvp_jax.training import Trainer, make_trainer, shared_input_keys
+from pvp_jax.training import SRL_ROW_ALIGN, Trainer, make_trainer, shared_input_keys
 
 ENCODER = MLP((16, 8))
 
@@ -154,6 +154,13 @@ def test_data_proportion_sets_the_srl_rows(gated):
   for p, rows in ((1.0, 32), (0.1, 3), (0.01, 1)):
     tiny.config.srl.data_proportion = p
     assert Trainer.srl_rows(tiny, 32) == rows
+  # a minibatch of at least SRL_ROW_ALIGN rows: a multiple of it (GEMM tiles), p = 1 all
+  for p, minibatch, rows in ((0.15, 32768, 4864), (0.25, 32768, 8192), (0.01, 32768, 384),
+                             (0.001, 32768, 128),
+                             (0.99, 1000, 1000), (1.0, 1000, 1000), (0.5, 200, 128)):
+    tiny.config.srl.data_proportion = p
+    assert Trainer.srl_rows(tiny, minibatch) == rows, (p, minibatch)
+    assert rows == minibatch or rows % SRL_ROW_ALIGN == 0
 
 
 def test_pvp_deployed_input_has_a_zero_slot(gated):
