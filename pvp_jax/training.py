@@ -55,7 +55,6 @@ from pvp_jax.srl.spr import window_valid
 SRL_ROW_ALIGN = 128   # the SRL rows of a minibatch are a multiple of it (Trainer.srl_rows)
 
 
-
 # --------------------------------------------------------------------------- state
 
 

@@ -154,7 +154,7 @@ def test_data_proportion_sets_the_srl_rows(gated):
   for p, rows in ((1.0, 32), (0.1, 3), (0.01, 1)):
     tiny.config.srl.data_proportion = p
     assert Trainer.srl_rows(tiny, 32) == rows
-  # a minibatch of at least SRL_ROW_ALIGN rows: a multiple of it (GEMM tiles), p = 1 all
+  # a minibatch of at least SRL_ROW_ALIGN rows: a multiple of it (GEMM tiles); p = 1 takes all
   for p, minibatch, rows in ((0.15, 32768, 4864), (0.25, 32768, 8192), (0.01, 32768, 384),
                              (0.001, 32768, 128),
                              (0.99, 1000, 1000), (1.0, 1000, 1000), (0.5, 200, 128)):
