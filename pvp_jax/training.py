@@ -20,8 +20,8 @@ interval > 1 the step holds two update branches under lax.cond on the (seed-shar
 iteration: the off branch never touches the SRL parameters, their optimiser state or
 EMA targets (and skips the SRL compute).
 
-Data proportion p: the SRL loss of a minibatch sees its first round(p * B) samples (at
-least one). The minibatch is a slice of a fresh permutation, so they are a uniform
+Data proportion p: the SRL loss of a minibatch sees its first `Trainer.srl_rows` samples,
+about p * B (a multiple of 128 rows where B allows, at least one). The minibatch is a slice of a fresh permutation, so they are a uniform
 random subset of it, as with the paper's random masking, and the SRL compute scales
 with p (a Bernoulli mask over the whole minibatch would cost what p = 1 costs).
 """

@@ -383,7 +383,7 @@ def test_pvp_views_and_loss_in_the_trainer(target, next_step, proportion):
   """The views pair the privileged part by term name (s_t or s_{t+1}); only that part is
   stored per rollout, the views are the PPO input (its first rows with a data proportion
   < 1) or SlotViews of it, and the trainer's loss and gradients equal PPO + coef * PvP on
-  the materialised views of the minibatch's first round(p B) samples (in float32, to
+  the materialised views of the minibatch's first srl_rows(B) samples (in float32, to
   1e-5; the views' bf16 rounding is test_encoder_views_reuse_the_first_layer_product's)."""
   cfg = tiny_config("pvp")
   cfg.network.compute_dtype = "float32"
