@@ -12,7 +12,7 @@
 #   OUT=results bash scripts/bench_gpu.sh precision  # Oli 4096: physics TF32 vs f32, training per method f32 vs bf16
 #   OUT=results bash scripts/bench_gpu.sh precision_learning  # Oli PvP (PL_METHOD) curves, f32 vs bf16, 4 seeds
 #   OUT=results bash scripts/bench_gpu.sh proportion_learning  # Oli PvP curves on Warp, p = 1 vs PL_PROPORTION
-#   OUT=results bash scripts/bench_gpu.sh proportion_costs  # Oli on Warp: SimSiam, VAE at PL_PROPORTION vs p = 1
+#   OUT=results bash scripts/bench_gpu.sh proportion_costs  # Oli on Warp: PvP, SimSiam, VAE at PL_PROPORTION vs p = 1
 #   OUT=results bash scripts/bench_gpu.sh srl_profile  # Oli 4096: PPO, VAE update-only traces at p = 1, PL_PROPORTION
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
@@ -314,9 +314,9 @@ case "${1:-levers}" in
     ;;
   proportion_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) at
     # data proportion PL_PROPORTION (0.15) against p = 1, Oli 4096, OLI_WARP_METHODS
-    # (default none,simsiam,vae): the cost side of proportion_learning
-    bench oli_warp_proportion ${OLI_WARP_S:-500} --config $OLI --set $P.impl=warp \
-      --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,simsiam,vae} \
+    # (default none,pvp,simsiam,vae): the cost side of proportion_learning
+    bench oli_warp_proportion ${OLI_WARP_S:-560} --config $OLI --set $P.impl=warp \
+      --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp,simsiam,vae} \
       --skip env,rollout,physics,update --variant "p${PL_PROPORTION:-0.15} srl.data_proportion=${PL_PROPORTION:-0.15}" --variant p1
     ;;
   srl_profile)  # where an SRL method's fixed cost goes (the part of its learner time that
