@@ -21,9 +21,10 @@ iteration: the off branch never touches the SRL parameters, their optimiser stat
 EMA targets (and skips the SRL compute).
 
 Data proportion p: the SRL loss of a minibatch sees its first `Trainer.srl_rows` samples,
-about p * B (a multiple of 128 rows where B allows, at least one). The minibatch is a slice of a fresh permutation, so they are a uniform
-random subset of it, as with the paper's random masking, and the SRL compute scales
-with p (a Bernoulli mask over the whole minibatch would cost what p = 1 costs).
+about p * B (a multiple of 128 rows where B allows, at least one). The minibatch is a
+slice of a fresh permutation, so they are a uniform random subset of it, as with the
+paper's random masking, and the SRL compute scales with p (a Bernoulli mask over the
+whole minibatch would cost what p = 1 costs).
 """
 
 from __future__ import annotations
