@@ -226,7 +226,9 @@ def update_only(trainer, state, repeats: int,
       return jnp.zeros(leaf.shape, leaf.dtype)
     return jax.random.normal(key, leaf.shape, leaf.dtype)
   traj, last_obs = jax.tree_util.tree_map_with_path(synthetic, shapes)
-  run = jax.jit(lambda learner: trainer.update(state, learner, traj, last_obs)[0])
+  def learner_update(learner):  # named: XLA's dumps call its module jit_learner_update
+    return trainer.update(state, learner, traj, last_obs)[0]
+  run = jax.jit(learner_update)
   box = {"l": state.learner}
 
   def call():

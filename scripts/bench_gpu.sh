@@ -14,6 +14,9 @@
 #   OUT=results bash scripts/bench_gpu.sh proportion_learning  # Oli PvP curves on Warp, p = 1 vs PL_PROPORTION
 #   OUT=results bash scripts/bench_gpu.sh proportion_costs  # Oli on Warp: PvP, SimSiam, VAE at PL_PROPORTION vs p = 1
 #   OUT=results bash scripts/bench_gpu.sh srl_profile  # Oli 4096: PPO, VAE update-only traces at p = 1, PL_PROPORTION
+#   OUT=results bash scripts/bench_gpu.sh hlo_dump  # Oli 4096: PPO, VAE update-only traces and optimised HLO
+#   OUT=results bash scripts/bench_gpu.sh interval_learning  # Oli PvP curves on Warp, SRL every iteration vs every 50th
+#   OUT=results bash scripts/bench_gpu.sh interval_costs  # Oli on Warp: PvP, SimSiam, VAE with the SRL term every 50th iteration
 #   OUT=results BASE_TREE=.bench_base bash scripts/bench_gpu.sh learner_ab  # learner before/after
 #     (EXTRA_TREE=.bench_flat adds a third tree's update-only rows); AB_METHODS (default none,pvp,spr)
 #   OUT=results BASE_TREE=.bench_head bash scripts/bench_gpu.sh physics_ab  # physics before/after
@@ -312,6 +315,11 @@ case "${1:-levers}" in
     PL_PHYSICS=${PL_PHYSICS:-$P.impl=warp} PL_SEEDS=${PL_SEEDS:-2} N_SEED_ENVS=${N_SEED_ENVS:-4096} \
       learning_runs srl.data_proportion 1.0 ${PL_PROPORTION:-0.25}
     ;;
+  interval_learning)  # learning curves with the SRL term in every iteration against every
+    # PL_INTERVAL-th (50, the paper's best), on MuJoCo Warp as proportion_learning
+    PL_PHYSICS=${PL_PHYSICS:-$P.impl=warp} PL_SEEDS=${PL_SEEDS:-2} N_SEED_ENVS=${N_SEED_ENVS:-4096} \
+      learning_runs srl.interval 1 ${PL_INTERVAL:-50}
+    ;;
   proportion_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) at
     # data proportion PL_PROPORTION (0.15) against p = 1, Oli 4096, OLI_WARP_METHODS
     # (default none,pvp,simsiam,vae): the cost side of proportion_learning
@@ -328,6 +336,26 @@ case "${1:-levers}" in
     bench srl_update_p ${SRL_S:-220} --config $OLI $ON_JAX --num-envs ${N_OLI:-4096} \
       --methods ${PROFILE_METHOD:-vae} --skip env,rollout,physics,train --profile /tmp/traces_p \
       --set srl.data_proportion=${PL_PROPORTION:-0.15}
+    ;;
+  hlo_dump)  # which computations an SRL method's update fuses: update-only rows with trace
+    # summaries of PPO and HLO_METHOD (default vae) at data proportion PL_PROPORTION (0.15),
+    # XLA's optimised HLO dumped; the update programs' modules (bench's jit_learner_update,
+    # whose fusions the traces name) come back as $OUT/hlo.tgz. Learner only, so MJX-JAX:
+    # it runs in the first call of a Warp plan
+    XLA_FLAGS="${XLA_FLAGS:-} --xla_dump_to=/tmp/hlo" bench hlo_update ${HLO_S:-200} --config $OLI \
+      $ON_JAX --num-envs ${N_OLI:-4096} --methods none,${HLO_METHOD:-vae} \
+      --skip env,rollout,physics,train --profile /tmp/traces_hlo \
+      --set srl.data_proportion=${PL_PROPORTION:-0.15}
+    (cd /tmp/hlo && ls ./*jit_learner_update*after_optimizations.txt \
+      | tar czf "$(realpath "$out")/hlo.tgz" -T - && tar tzvf "$(realpath "$out")/hlo.tgz")
+    ;;
+  interval_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) with
+    # the SRL term on every INTERVAL-th iteration (srl.interval, default 50: the paper's
+    # best), Oli 4096, OLI_WARP_METHODS (default none,pvp,simsiam,vae). A timed call runs
+    # INTERVAL iterations, so it holds exactly one SRL iteration: the rows are the amortised cost
+    bench oli_warp_interval ${OLI_WARP_S:-540} --config $OLI --set $P.impl=warp \
+      --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp,simsiam,vae} \
+      --skip env,rollout,physics,update --set srl.interval=${INTERVAL:-50} --iterations ${INTERVAL:-50}
     ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
     # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the
@@ -362,5 +390,6 @@ case "${1:-levers}" in
     ;;
   *) echo "unknown plan $1 (levers | targets | scaling | peer | g1_vs_peer | learner | learner_ab |"\
        "physics_ab | flags_ab | align_ab | spr_profile | g1_levers | g1_policy | methods | precision |"\
-       "precision_learning | proportion_learning | proportion_costs | srl_profile | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
+       "precision_learning | proportion_learning | proportion_costs | srl_profile | hlo_dump |"\
+       "interval_costs | interval_learning | warp_stage | warp | oli_warp | oli_policy)"; exit 2 ;;
 esac
