@@ -273,7 +273,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="a named set of extra overrides (repeatable): every variant is "
                            "measured in this process, on top of --set")
   parser.add_argument("--repeats", type=int, default=5)
-  parser.add_argument("--iterations", type=int, default=2, help="train steps per timed call")
+  parser.add_argument("--iterations", type=int, default=2,
+                      help="train steps per timed call; a multiple of srl.interval, so "
+                           "that every timed call holds the same share of SRL iterations")
   parser.add_argument("--rounds", type=int, default=1,
                       help="update-only and training rows: after all rows, re-time every "
                            "row in turn, rounds - 1 more times; a row's number is the median "
@@ -292,8 +294,9 @@ def main(argv: Sequence[str] | None = None) -> int:
   try:
     if not skip <= set(STAGES):
       raise ValueError(f"--skip {args.skip!r}: allowed: a comma list of {', '.join(STAGES)}")
-    if args.rounds < 1:
-      raise ValueError(f"--rounds got {args.rounds}; allowed: an integer >= 1")
+    for flag in ("rounds", "repeats", "iterations"):
+      if getattr(args, flag) < 1:
+        raise ValueError(f"--{flag} got {getattr(args, flag)}; allowed: an integer >= 1")
     overrides = _assignments(args.set, "--set")
     variants = [_variant(v) for v in args.variant] or [("base", {})]
     env_counts = _env_counts(args.num_envs)
@@ -306,6 +309,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         configs[name, num_envs, method] = train.load_config(
             args.config, {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1,
                           "srl.method": method})
+        interval = int(configs[name, num_envs, method].srl.interval)
+        if method != "none" and "train" not in skip and args.iterations % interval:
+          # else the timed calls would hold a varying share of SRL iterations
+          raise ValueError(f"--iterations {args.iterations} with config key 'srl.interval' "
+                           f"{interval}: a timed call must hold whole intervals; allowed: "
+                           f"a multiple of {interval}")
       except (KeyError, TypeError, ValueError) as e:
         raise type(e)(f"variant {name}, {num_envs} envs, method {method!r}: "
                       f"{sweep.error_text(e)}") from e

@@ -43,6 +43,10 @@ def test_variants_are_measured_in_one_process_and_written(tmp_path):
     (["--num-envs", "8,x"], "--num-envs '8,x': allowed: a comma list of integers >= 1"),
     (["--skip", "physic"], "--skip 'physic': allowed: a comma list of physics, env,"),
     (["--rounds", "0"], "--rounds got 0; allowed: an integer >= 1"),
+    (["--iterations", "0"], "--iterations got 0; allowed: an integer >= 1"),
+    (["--methods", "pvp", "--set", "srl.interval=5", "--iterations", "2"],
+     "variant base, 8 envs, method 'pvp': --iterations 2 with config key 'srl.interval' 5: "
+     "a timed call must hold whole intervals; allowed: a multiple of 5"),
 ])
 def test_bad_flags_fail_before_compiling(flags, message, tmp_path, capsys):
   out = tmp_path / "bench.json"
