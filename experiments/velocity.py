@@ -25,4 +25,10 @@ def get_config():
   # Warp (420M env steps, 8 minutes) walks and passes that check (docs/benchmarks.md,
   # 2026-12-22). --config.env.overrides.physics.impl=jax (or warp) fixes the backend.
   c.env.overrides.physics.impl = "auto"
+  # The SRL term in every 50th PPO iteration (the paper's best interval, its Q2): PvP,
+  # SimSiam and VAE then cost under 0.6% over PPO (4096 envs on Warp, H100) against
+  # 11-15% with it in every iteration, and PvP's curves match or lead those at 1 per env
+  # step (2 seeds; docs/benchmarks.md, 2026-12-23). --config.srl.interval=1 runs the
+  # synchronized updates.
+  c.srl.interval = 50
   return c

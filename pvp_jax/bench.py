@@ -15,6 +15,8 @@ the process's peak device memory so far. Physics-only and env-only apply Gaussia
 actions of the initial policy's std (`--actions random`, the default): MJX's solver
 stops early once every env has converged, so zero actions on a resting robot
 (`--actions zero`) flatter the physics.
+A training call runs `--iterations` train steps, by default the SRL interval (so that
+with `srl.interval` T > 1 each call holds one SRL iteration: the amortised cost).
 Every number is the median of `--repeats` timed calls after two warm-up calls; with
 `--rounds N`, update-only and training rows are re-timed in turn N - 1 more times after
 all rows ran (the compiled programs stay alive), and each reports the median of its rounds:
@@ -33,6 +35,7 @@ import glob
 import gzip
 import itertools
 import json
+import math
 import os
 import statistics
 import sys
@@ -273,9 +276,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="a named set of extra overrides (repeatable): every variant is "
                            "measured in this process, on top of --set")
   parser.add_argument("--repeats", type=int, default=5)
-  parser.add_argument("--iterations", type=int, default=2,
-                      help="train steps per timed call; a multiple of srl.interval, so "
-                           "that every timed call holds the same share of SRL iterations")
+  parser.add_argument("--iterations", type=int, default=None,
+                      help="train steps per timed call, a multiple of srl.interval so that "
+                           "every call holds the same share of SRL iterations (default: "
+                           "the SRL rows' interval, their lcm; every row runs it)")
   parser.add_argument("--rounds", type=int, default=1,
                       help="update-only and training rows: after all rows, re-time every "
                            "row in turn, rounds - 1 more times; a row's number is the median "
@@ -295,7 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not skip <= set(STAGES):
       raise ValueError(f"--skip {args.skip!r}: allowed: a comma list of {', '.join(STAGES)}")
     for flag in ("rounds", "repeats", "iterations"):
-      if getattr(args, flag) < 1:
+      if getattr(args, flag) is not None and getattr(args, flag) < 1:
         raise ValueError(f"--{flag} got {getattr(args, flag)}; allowed: an integer >= 1")
     overrides = _assignments(args.set, "--set")
     variants = [_variant(v) for v in args.variant] or [("base", {})]
@@ -309,15 +313,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         configs[name, num_envs, method] = train.load_config(
             args.config, {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1,
                           "srl.method": method})
-        interval = int(configs[name, num_envs, method].srl.interval)
-        if method != "none" and "train" not in skip and args.iterations % interval:
-          # else the timed calls would hold a varying share of SRL iterations
-          raise ValueError(f"--iterations {args.iterations} with config key 'srl.interval' "
-                           f"{interval}: a timed call must hold whole intervals; allowed: "
-                           f"a multiple of {interval}")
       except (KeyError, TypeError, ValueError) as e:
         raise type(e)(f"variant {name}, {num_envs} envs, method {method!r}: "
                       f"{sweep.error_text(e)}") from e
+    intervals = {key: int(c.srl.interval) for key, c in configs.items() if key[2] != "none"}
+    if args.iterations is None:
+      args.iterations = math.lcm(*intervals.values()) if intervals else 1
+    for (name, num_envs, method), interval in intervals.items():
+      if "train" not in skip and args.iterations % interval:
+        # else the timed calls would hold a varying share of SRL iterations
+        raise ValueError(f"variant {name}, {num_envs} envs, method {method!r}: --iterations "
+                         f"{args.iterations} with config key 'srl.interval' {interval}: a "
+                         f"timed call must hold whole intervals; allowed: a multiple of "
+                         f"{interval}")
   except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
     parser.error(sweep.error_text(e))
   from pvp_jax.training import make_trainer, physics_impl  # noqa: PLC0415
@@ -325,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   rows, retimers = [], []  # retimers: (row, key, re-timer) for the rounds
   result = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
             "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
-            "config": args.config, "overrides": overrides,
+            "config": args.config, "overrides": overrides, "iterations": args.iterations,
             "actions": args.actions, "variants": dict(variants),
             "date": time.strftime("%Y-%m-%d"), "argv": sys.argv, "rows": rows}
   for (name, _), num_envs in itertools.product(variants, env_counts):

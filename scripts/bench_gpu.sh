@@ -75,7 +75,7 @@ bench() {  # name seconds args...; runs the tree $TREE (default: this one)
   dest=$(realpath "$out")
   [ -n "${TREE:-}" ] && rounds=""  # an earlier tree's bench may not have --rounds
   echo "=== $name ($(date +%T))"
-  (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 --iterations 1 $rounds \
+  (cd "${TREE:-.}" && timeout "$limit" python3 -m pvp_jax.bench --repeats 3 $rounds \
      --out "$dest/$name.json" "$@" 2>&1 | grep -v -E "$NOISE" \
      | tee -a "$dest/bench.log")
 }
@@ -109,7 +109,8 @@ train_run() {  # run_dir seconds args...: the training CLI with args into run_di
 learning_runs() {  # key values...: one training CLI run of PPO + SRL (PL_METHOD, default
   # pvp) on Oli velocity per value of config key `key`, PL_SEEDS (4) seeds vmapped of
   # N_SEED_ENVS (1024) envs each, physics PL_PHYSICS (KEY=VALUE, default MJX-JAX), TRAIN_S
-  # s each; RESUME=1 continues them on the same warm machine. Each run's per-seed metrics
+  # s each, LEARNING_ARGS (--config.KEY=VALUE ...) on top; RESUME=1 continues them on the
+  # same warm machine. Each run's per-seed metrics
   # and configs come back in $OUT/<method>_<value>/ (compare them with `python -m
   # pvp_jax.plot`).
   local key=$1 method=${PL_METHOD:-pvp} value run
@@ -119,7 +120,7 @@ learning_runs() {  # key values...: one training CLI run of PPO + SRL (PL_METHOD
     train_run $run ${TRAIN_S:-270} --config $OLI --config.${PL_PHYSICS:-$P.impl=jax} \
       --config.srl.method=$method --config.num_seeds=${PL_SEEDS:-4} \
       --config.num_envs=${N_SEED_ENVS:-1024} --config.$key=$value --config.log.tensorboard=False \
-      --config.checkpoint.every=50 --config.checkpoint.keep=1
+      --config.checkpoint.every=50 --config.checkpoint.keep=1 ${LEARNING_ARGS:-}
     mkdir -p "$out/${method}_$value" && cp $run/*.json $run/metrics.jsonl "$out/${method}_$value/"
   done
 }
@@ -311,9 +312,10 @@ case "${1:-levers}" in
     learning_runs network.compute_dtype float32 bfloat16
     ;;
   proportion_learning)  # learning curves at data proportion 1 against PL_PROPORTION (0.25),
-    # on MuJoCo Warp (warp-lang unpacked, as for oli_warp), 2 seeds of 4096 envs
+    # on MuJoCo Warp (warp-lang unpacked, as for oli_warp), 2 seeds of 4096 envs, the SRL
+    # term in every iteration (as the forty-seventh session's curves; $OLI's default is 50)
     PL_PHYSICS=${PL_PHYSICS:-$P.impl=warp} PL_SEEDS=${PL_SEEDS:-2} N_SEED_ENVS=${N_SEED_ENVS:-4096} \
-      learning_runs srl.data_proportion 1.0 ${PL_PROPORTION:-0.25}
+      LEARNING_ARGS="--config.srl.interval=1 ${LEARNING_ARGS:-}" learning_runs srl.data_proportion 1.0 ${PL_PROPORTION:-0.25}
     ;;
   interval_learning)  # learning curves with the SRL term in every iteration against every
     # PL_INTERVAL-th (50, the paper's best), on MuJoCo Warp as proportion_learning
@@ -322,8 +324,9 @@ case "${1:-levers}" in
     ;;
   proportion_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) at
     # data proportion PL_PROPORTION (0.15) against p = 1, Oli 4096, OLI_WARP_METHODS
-    # (default none,pvp,simsiam,vae): the cost side of proportion_learning
-    bench oli_warp_proportion ${OLI_WARP_S:-560} --config $OLI --set $P.impl=warp \
+    # (default none,pvp,simsiam,vae), the SRL term in every iteration: the cost side of
+    # proportion_learning
+    bench oli_warp_proportion ${OLI_WARP_S:-560} --config $OLI --set $P.impl=warp --set srl.interval=1 \
       --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp,simsiam,vae} \
       --skip env,rollout,physics,update --variant "p${PL_PROPORTION:-0.15} srl.data_proportion=${PL_PROPORTION:-0.15}" --variant p1
     ;;
@@ -352,10 +355,11 @@ case "${1:-levers}" in
   interval_costs)  # training rows on MuJoCo Warp (warp-lang unpacked, as for oli_warp) with
     # the SRL term on every INTERVAL-th iteration (srl.interval, default 50: the paper's
     # best), Oli 4096, OLI_WARP_METHODS (default none,pvp,simsiam,vae). A timed call runs
-    # INTERVAL iterations, so it holds exactly one SRL iteration: the rows are the amortised cost
+    # INTERVAL iterations (bench's default), so it holds exactly one SRL iteration: the rows
+    # are the amortised cost
     bench oli_warp_interval ${OLI_WARP_S:-540} --config $OLI --set $P.impl=warp \
       --num-envs ${N_OLI:-4096} --methods ${OLI_WARP_METHODS:-none,pvp,simsiam,vae} \
-      --skip env,rollout,physics,update --set srl.interval=${INTERVAL:-50} --iterations ${INTERVAL:-50}
+      --skip env,rollout,physics,update --set srl.interval=${INTERVAL:-50}
     ;;
   warp_stage)  # first of two calls on one warm machine (idle machines go back after 30 s),
     # carrying .dev_site and .dev_warp_a (scripts/pack_device.sh): the G1 MJX-JAX rows, the

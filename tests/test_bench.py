@@ -66,6 +66,17 @@ def test_update_only_runs_the_srl_update_on_a_synthetic_rollout(tmp_path):
   assert row["method"] == "pvp" and row["update_sps"] > 0 and "train_sps" not in row
 
 
+def test_training_calls_hold_whole_srl_intervals_by_default(tmp_path):
+  out = tmp_path / "bench.json"
+  at = BASE.index("--iterations")
+  base = BASE[:at] + BASE[at + 2:]
+  assert bench.main(base + ["--methods", "none,pvp", "--skip", "physics,env,rollout,update",
+                            "--set", "srl.interval=2", "--out", str(out)]) == 0
+  result = json.loads(out.read_text())
+  assert result["iterations"] == 2   # the interval: every row runs one SRL iteration a call
+  assert [r["method"] for r in result["rows"]] == ["none", "pvp"]
+
+
 def test_rounds_retime_every_row_in_turn(tmp_path):
   out = tmp_path / "bench.json"
   assert bench.main(BASE + ["--methods", "none,pvp", "--skip", "env,rollout", "--rounds", "3",
