@@ -27,8 +27,9 @@ def get_config():
   c.env.overrides.physics.impl = "auto"
   # The SRL term in every 50th PPO iteration (the paper's best interval, its Q2): PvP,
   # SimSiam and VAE then cost under 0.6% over PPO (4096 envs on Warp, H100) against
-  # 11-15% with it in every iteration, and PvP's curves match or lead those at 1 per env
-  # step (2 seeds; docs/benchmarks.md, 2026-12-23). --config.srl.interval=1 runs the
-  # synchronized updates.
+  # 11-15% with it in every iteration, SPR 1.7% (H200) against 37%, and the curves of
+  # PvP, SimSiam and VAE match or lead those at 1 per env step (2 seeds each;
+  # docs/benchmarks.md, 2026-12-23). --config.srl.interval=1 runs the synchronized
+  # updates.
   c.srl.interval = 50
   return c
