@@ -111,8 +111,17 @@ def saved_config(workdir: str | pathlib.Path) -> ml_collections.ConfigDict:
   return config_lib.from_json(path.read_text())
 
 
+def without_idle_srl(scalars: dict[str, float]) -> dict[str, float]:
+  """Leaves out the SRL term's metrics of an iteration that did not apply it (srl.interval
+  > 1), which the jitted update reports as 0: logged, they would read as a loss of 0
+  between the SRL iterations. `srl/active` stays, saying which iterations had the term."""
+  if scalars.get("srl/active", 1.0) != 0.0:
+    return scalars
+  return {k: v for k, v in scalars.items() if not k.startswith("srl/") or k == "srl/active"}
+
+
 def _seed_scalars(metrics: dict[str, np.ndarray], seed: int, index: int) -> dict[str, float]:
-  return to_scalars({k: v[seed, index] for k, v in metrics.items()})
+  return without_idle_srl(to_scalars({k: v[seed, index] for k, v in metrics.items()}))
 
 
 @contextlib.contextmanager
@@ -170,7 +179,7 @@ def with_resolved_physics(config: ml_collections.ConfigDict,
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
-  seed-mean scalars. With `resume`, continues from the latest checkpoint. SIGTERM stops
+  seed-mean scalars (its SRL metrics only where it applied the term). With `resume`, continues from the latest checkpoint. SIGTERM stops
   it after the current `log.every` block, with a checkpoint and without the DONE file."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
@@ -215,8 +224,9 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
       n = min(chunk, total - iteration)
       state, metrics = trainer.run(state, n, donate=True)
       metrics = jax.device_get(metrics)
-      last = {k: float(np.nanmean(v[:, -1])) if np.isfinite(v[:, -1]).any() else float("nan")
-              for k, v in metrics.items()}
+      last = without_idle_srl(
+          {k: float(np.nanmean(v[:, -1])) if np.isfinite(v[:, -1]).any() else float("nan")
+           for k, v in metrics.items()})
       sps = bar.update(n, iteration + n - 1, last.get("episode/return"))
       for i in range(n):
         for seed in range(trainer.num_seeds):

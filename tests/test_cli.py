@@ -267,8 +267,13 @@ def test_smoke_run_on_oli_velocity(tmp_path):
                              {"smoke": True, "srl.method": "pvp"})
   assert config.env.overrides.physics.impl == "auto"
   last = train.run(config, tmp_path, progress=False)
-  assert len(read_metrics(tmp_path)) == 2
-  assert "env/reward/tracking_lin_vel" in last and "srl/loss" in last
+  records = read_metrics(tmp_path)
+  assert len(records) == 2
+  # srl.interval 50: the SRL term in iteration 0 only; iteration 1 logs no SRL loss
+  assert [r["srl/active"] for r in records] == [1.0, 0.0]
+  assert np.isfinite(records[0]["srl/loss"]) and records[0]["srl/loss"] != 0.0
+  assert "srl/loss" not in records[1] and "ppo/policy_loss" in records[1]
+  assert "env/reward/tracking_lin_vel" in last and "srl/loss" not in last
   assert train.has_checkpoint(tmp_path)
   # 'auto' is saved as the backend it chose (MJX-JAX on a CPU), so --resume continues on
   # the same physics
