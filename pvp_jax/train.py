@@ -179,8 +179,9 @@ def with_resolved_physics(config: ml_collections.ConfigDict,
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
-  seed-mean scalars (its SRL metrics only where it applied the term). With `resume`, continues from the latest checkpoint. SIGTERM stops
-  it after the current `log.every` block, with a checkpoint and without the DONE file."""
+  seed-mean scalars (its SRL metrics only where it applied the term). With `resume`,
+  continues from the latest checkpoint. SIGTERM stops it after the current `log.every`
+  block, with a checkpoint and without the DONE file."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
   workdir = pathlib.Path(workdir)
