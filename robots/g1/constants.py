@@ -133,6 +133,17 @@ FLOOR_GEOM = "floor"
 FOOT_CONTACT_GEOMS = tuple(
     tuple(f"{side}_foot_{end}_{edge}" for end in ("heel", "toe") for edge in ("outer", "inner"))
     for side in ("left", "right"))
+# Motion keypoints: the bodies that stand for a human's joints when a clip is retargeted
+# to G1 and when tracking is scored (envs.motions, the mimic task). G1 has no head link.
+KEYPOINT_BODIES = {
+    "pelvis": "pelvis", "torso": "torso_link",
+    **{f"{side}_{part}": f"{side}_{link}_link"
+       for side in ("left", "right")
+       for part, link in (("hip", "hip_roll"), ("knee", "knee"), ("foot", "ankle_roll"),
+                          ("shoulder", "shoulder_roll"), ("elbow", "elbow"),
+                          ("hand", "wrist_yaw"))},
+}
+SOLE_GEOMS = FOOT_CONTACT_GEOMS   # the geoms whose lowest point is the sole
 # Box sites around each sole (their touch sensors); centre 5 mm above the sole.
 FEET_SITES = ("left_foot_sole", "right_foot_sole")
 IMU_SITE = "imu"

@@ -154,6 +154,17 @@ FEET_SITES = ("contact_foot_center_L", "contact_foot_center_R")   # middle of th
 HEEL_SITES = ("contact_foot_heel_L", "contact_foot_heel_R")
 TOE_SITES = ("contact_foot_tip_L", "contact_foot_tip_R")
 HAND_SITES = ("left_hand_contact", "right_hand_contact")
+# Motion keypoints: the bodies that stand for a human's joints when a clip is retargeted
+# to Oli and when tracking is scored (envs.motions, the mimic task).
+KEYPOINT_BODIES = {
+    "pelvis": "base_link", "torso": "waist_pitch_link", "head": "head_pitch_link",
+    **{f"{side}_{part}": f"{side}_{link}_link"
+       for side in ("left", "right")
+       for part, link in (("hip", "hip_roll"), ("knee", "knee"), ("foot", "ankle_roll"),
+                          ("shoulder", "shoulder_roll"), ("elbow", "elbow"),
+                          ("hand", "wrist_roll"))},
+}
+SOLE_GEOMS = (("left_foot",), ("right_foot",))   # the geoms whose lowest point is the sole
 IMU_SITE = "imu"
 GYRO_SENSOR = "imu_gyro"            # angular velocity, IMU frame
 ACCELEROMETER_SENSOR = "imu_acc"    # proper acceleration, IMU frame
