@@ -5,6 +5,11 @@ The file keeps BeyondMimic's keys (`fps`, `joint_pos`, `joint_vel`, `body_pos_w`
 so a clip written for BeyondMimic loads here and ours load there. It adds the root pose
 (`root_pos_w`, `root_quat_w`; body 0 is the root, as in BeyondMimic) and `meta`, a JSON
 string with the robot, the source and the retargeting fit. Every array is float32.
+
+A compact file (`save_clip(..., compact=True)`, used by the shipped libraries) keeps only
+the kinematic state: `fps`, `joint_names`, `joint_pos`, the root pose and `meta`. Bodies
+and velocities are a deterministic function of it (the robot's forward kinematics and
+finite differences), so `load_clip` rebuilds them; the file is about a tenth of the size.
 """
 
 from __future__ import annotations
@@ -80,19 +85,47 @@ _ARRAYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_
            "body_ang_vel_w")
 
 
-def save_clip(clip: MotionClip, path: str | os.PathLike) -> pathlib.Path:
-  """Writes `clip` as a compressed npz (float32) and returns the path."""
+def save_clip(clip: MotionClip, path: str | os.PathLike, compact: bool = False) -> pathlib.Path:
+  """Writes `clip` as a compressed npz (float32) and returns the path; `compact` keeps
+  the kinematic state only (see the module docstring)."""
   path = pathlib.Path(path)
   if path.suffix != ".npz":
     raise MotionError(f"save_clip: {str(path)!r} must end in .npz")
+  if compact and "robot" not in clip.meta:
+    raise MotionError(f"save_clip: clip {clip.name!r} has no meta 'robot'; a compact "
+                      "file needs it to rebuild its bodies")
   path.parent.mkdir(parents=True, exist_ok=True)
-  arrays = {k: np.asarray(getattr(clip, k), np.float32) for k in _ARRAYS}
+  arrays = {k: np.asarray(getattr(clip, k), np.float32)
+            for k in (("joint_pos",) if compact else _ARRAYS)}
+  names = {} if compact else {"body_names": np.array(clip.body_names)}
   np.savez_compressed(
-      path, fps=np.array([clip.fps], np.float32), **arrays,
-      joint_names=np.array(clip.joint_names), body_names=np.array(clip.body_names),
-      root_pos_w=arrays["body_pos_w"][:, 0], root_quat_w=arrays["body_quat_w"][:, 0],
+      path, fps=np.array([clip.fps], np.float32), **arrays, **names,
+      joint_names=np.array(clip.joint_names),
+      root_pos_w=np.asarray(clip.root_pos_w, np.float32),
+      root_quat_w=np.asarray(clip.root_quat_w, np.float32),
       meta=np.array(json.dumps(clip.meta, sort_keys=True)))
   return path
+
+
+def _expand_compact(arrays: dict[str, np.ndarray], name: str) -> dict[str, np.ndarray]:
+  """The full arrays of a compact file, by the robot's forward kinematics."""
+  from envs.motions.kinematics import kinematics  # kinematics imports this module
+
+  meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
+  if "robot" not in meta:
+    raise MotionError(f"clip {name!r}: a compact file (no 'body_pos_w') needs meta "
+                      "'robot' to rebuild its bodies")
+  kin = kinematics(meta["robot"])
+  names = tuple(str(n) for n in arrays.get("joint_names", ()))
+  if names != kin.joint_names:
+    raise MotionError(f"clip {name!r}: field 'joint_names' is {list(names)}; allowed: the "
+                      f"joints of {meta['robot']!r} in deploy order {list(kin.joint_names)}")
+  fps = float(np.asarray(arrays["fps"]).reshape(-1)[0])
+  clip = kin.make_clip(fps, arrays["root_pos_w"].astype(np.float64),
+                       arrays["root_quat_w"].astype(np.float64),
+                       arrays["joint_pos"].astype(np.float64), meta)
+  full = {k: getattr(clip, k) for k in _ARRAYS}
+  return {**arrays, **full, "body_names": np.array(clip.body_names)}
 
 
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -132,7 +165,10 @@ def clip_from_arrays(arrays: dict[str, np.ndarray], name: str) -> MotionClip:
 def load_clip(path: str | os.PathLike) -> MotionClip:
   """Reads a clip file (ours or BeyondMimic's) and checks its shapes and values."""
   path = pathlib.Path(path)
-  clip = clip_from_arrays(read_npz(path), name=path.stem)
+  arrays = read_npz(path)
+  if "body_pos_w" not in arrays and {"root_pos_w", "root_quat_w", "joint_pos"} <= set(arrays):
+    arrays = _expand_compact(arrays, path.stem)
+  clip = clip_from_arrays(arrays, name=path.stem)
   check_arrays(clip)
   return clip
 

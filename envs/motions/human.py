@@ -83,22 +83,27 @@ def load_deepmimic(path: str | os.PathLike) -> HumanMotion:
   path = pathlib.Path(path)
   if not path.is_file():
     raise MotionError(f"DeepMimic motion file {str(path)!r} does not exist")
+  return parse_deepmimic(path.read_text(), path.name)
+
+
+def parse_deepmimic(text: str, path: str) -> HumanMotion:
+  """A DeepMimic motion file's text as keypoints; `path` names it in errors and meta."""
   try:
-    doc = json.loads(path.read_text())
+    doc = json.loads(text)
     frames = np.asarray(doc["Frames"], np.float64)
   except (ValueError, KeyError, TypeError) as e:
-    raise MotionError(f"{str(path)!r} is not a DeepMimic motion file (JSON with a "
+    raise MotionError(f"{path!r} is not a DeepMimic motion file (JSON with a "
                       f"'Frames' list of {_FRAME_WIDTH}-number frames): {e}") from e
   if frames.ndim != 2 or frames.shape[1] != _FRAME_WIDTH or frames.shape[0] < 2:
-    raise MotionError(f"{str(path)!r}: 'Frames' has shape {frames.shape}; expected at "
+    raise MotionError(f"{path!r}: 'Frames' has shape {frames.shape}; expected at "
                       f"least 2 frames of {_FRAME_WIDTH} numbers (the humanoid layout)")
   bad = ~np.isfinite(frames)
   if bad.any():
-    raise MotionError(f"{str(path)!r}: frame {int(np.argwhere(bad)[0][0])} has a "
+    raise MotionError(f"{path!r}: frame {int(np.argwhere(bad)[0][0])} has a "
                       "non-finite value")
   durations = frames[:-1, 0]
   if np.any(durations <= 0):
-    raise MotionError(f"{str(path)!r}: frame {int(np.argmax(durations <= 0))} has "
+    raise MotionError(f"{path!r}: frame {int(np.argmax(durations <= 0))} has "
                       f"duration {durations[np.argmax(durations <= 0)]}; allowed: > 0 s")
   times = np.r_[0.0, np.cumsum(durations)]
   pos = {"root": frames[:, 1:4]}
@@ -116,5 +121,5 @@ def load_deepmimic(path: str | os.PathLike) -> HumanMotion:
   orientations = {k: quats(_Y_UP_TO_Z_UP * rot[j] * _Y_UP_TO_Z_UP.inv())
                   for k, j in _ORIENTATION_OF.items()}
   loop = str(doc.get("Loop", "none")).lower() == "wrap"
-  return HumanMotion(name=path.stem, times=times, positions=positions,
-                     orientations=orientations, loop=loop, source=path.name)
+  return HumanMotion(name=pathlib.PurePath(path).stem, times=times, positions=positions,
+                     orientations=orientations, loop=loop, source=path)

@@ -72,6 +72,15 @@ def build(kin: RobotKinematics, fps: float, states: States, meta: dict) -> Motio
   return kin.make_clip(fps, states.root_pos, states.root_quat, states.joint_pos, meta)
 
 
+def retime(clip: MotionClip, speed: float, kin: RobotKinematics) -> MotionClip:
+  """The clip played `speed` times as fast (below 1: slower), at its own rate."""
+  if not speed > 0:
+    raise MotionError(f"retime: speed={speed!r}; allowed: a positive number")
+  times = np.arange(clip.num_frames) / (clip.fps * speed)
+  states = sample_states(times, States.of(clip), uniform_times(0.0, times[-1], clip.fps))
+  return build(kin, clip.fps, states, {**clip.meta, "speed": speed})
+
+
 def _yaw(quat: np.ndarray) -> np.ndarray:
   x_axis = rotations(quat).apply([1.0, 0.0, 0.0])
   return np.arctan2(x_axis[:, 1], x_axis[:, 0])
@@ -93,16 +102,29 @@ def _align(states: States, to: States) -> States:
   return _planar_move(states, yaw, states.root_pos[0, :2], to.root_pos[-1, :2])
 
 
-def repeat(clip: MotionClip, count: int, kin: RobotKinematics) -> MotionClip:
+def close_loop(states: States, blend_frames: int) -> States:
+  """A cycle whose last frame has the first frame's joints and root height: the last
+  `blend_frames` frames ease into them (mocap loops seldom close exactly)."""
+  n = max(1, min(blend_frames, len(states) // 3))
+  w = np.r_[_smoothstep(n - 1), 1.0][:, None] if n > 1 else np.ones((1, 1))
+  joints, root_pos = states.joint_pos.copy(), states.root_pos.copy()
+  joints[-n:] += w * (joints[0] - joints[-1])
+  root_pos[-n:, 2] += w[:, 0] * (root_pos[0, 2] - root_pos[-1, 2])
+  return States(root_pos, states.root_quat, joints)
+
+
+def repeat(clip: MotionClip, count: int, kin: RobotKinematics,
+           blend_s: float = 0.3) -> MotionClip:
   """A looping clip played `count` times; each cycle starts where the last one ended, so
-  the root's travel and turning accumulate. The last frame of a loop is the pose of
-  its first frame, displaced: it is kept once, at the very end."""
+  the root's travel and turning accumulate. The cycle's last frame is its first pose,
+  displaced (`close_loop` over `blend_s`): it is kept once, at the very end."""
   if count < 1:
     raise MotionError(f"repeat: count={count!r}; allowed: an integer >= 1")
-  cycle = States.of(clip)
+  closed = close_loop(States.of(clip), int(round(blend_s * clip.fps))) if count > 1 else States.of(clip)
+  cycle = closed
   parts = [cycle.take(slice(0, -1))]
   for _ in range(count - 1):
-    cycle = _align(States.of(clip), cycle)
+    cycle = _align(closed, cycle)
     parts.append(cycle.take(slice(0, -1)))
   parts.append(cycle.take(slice(-1, None)))
   return build(kin, clip.fps, States.stack(parts), {**clip.meta, "repeats": count})
@@ -112,6 +134,18 @@ def reverse(clip: MotionClip, kin: RobotKinematics) -> MotionClip:
   """The clip played backwards (a forward walk becomes a backward walk)."""
   return build(kin, clip.fps, States.of(clip).take(slice(None, None, -1)),
                {**clip.meta, "reversed": True})
+
+
+def clear_floor(clip: MotionClip, kin: RobotKinematics) -> MotionClip:
+  """`clip` with each frame lifted just enough that no part of the robot is below the
+  floor (interpolated and blended frames can dip a few millimetres under it)."""
+  states = States.of(clip)
+  depth = -kin.lowest_body_point(kin.forward(kin.clip_qpos(clip)))
+  if depth.max() <= 0.0:
+    return clip
+  root_pos = states.root_pos.copy()
+  root_pos[:, 2] += np.maximum(depth, 0.0)
+  return build(kin, clip.fps, States(root_pos, states.root_quat, states.joint_pos), clip.meta)
 
 
 def _smoothstep(n: int) -> np.ndarray:

@@ -24,12 +24,12 @@ import dataclasses
 
 import mink
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from envs.motions.clip import MotionClip, MotionError
 from envs.motions.human import ORIENTED, HumanMotion
 from envs.motions.kinematics import RobotKinematics, quats, rotations
-from envs.motions.resample import States, build, sample_states, uniform_times
+from envs.motions.resample import States, build, clear_floor, sample_states, uniform_times
 
 SIDES = ("left", "right")
 # (child, parent) limb bones whose direction comes from the human
@@ -48,6 +48,7 @@ class RetargetSettings:
   orientation_cost: dict = dataclasses.field(default_factory=lambda: {
       "pelvis": 2.0, "torso": 1.0, "head": 0.2, "left_foot": 1.0, "right_foot": 1.0})
   posture_cost: float = 0.02          # pull toward the stand pose
+  smoothness_cost: float = 0.1        # pull toward the previous frame's joints
   damping: float = 1e-3
   first_frame_iterations: int = 200
   iterations: int = 20
@@ -56,6 +57,7 @@ class RetargetSettings:
   stance_speed: float = 0.3           # m/s: ... and this slow in the plane stands
   stance_min_frames: int = 3
   stance_cost: float = 20.0           # foot position and orientation cost while standing
+  stance_blend_frames: int = 3        # source frames to ease a foot onto its anchor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,6 +124,7 @@ class _Solver:
           orientation_cost=settings.orientation_cost.get(key, 0.0), lm_damping=1.0)
     self.posture = mink.PostureTask(kin.model, cost=settings.posture_cost)
     self.posture.set_target(kin.default_qpos)
+    self.previous = mink.PostureTask(kin.model, cost=settings.smoothness_cost)
     self.limits = [mink.ConfigurationLimit(kin.model)]
 
   def position_cost(self, key: str) -> float:
@@ -130,17 +133,20 @@ class _Solver:
       return s.pelvis_position_cost
     return s.foot_position_cost if key.endswith("_foot") else s.position_cost
 
-  def set_foot_cost(self, key: str, standing: bool) -> None:
+  def set_foot_cost(self, key: str, standing: float) -> None:
+    """Costs of a foot task between swinging (0) and standing (1)."""
     s = self.settings
     task = self.tasks[key]
-    task.set_position_cost(s.stance_cost if standing else self.position_cost(key))
-    task.set_orientation_cost(s.stance_cost if standing else s.orientation_cost.get(key, 0.0))
+    blend = lambda free: free + standing * (s.stance_cost - free)
+    task.set_position_cost(blend(self.position_cost(key)))
+    task.set_orientation_cost(blend(s.orientation_cost.get(key, 0.0)))
 
   def solve(self, positions: dict, orientations: dict, iterations: int) -> np.ndarray:
     for key, task in self.tasks.items():
       quat = orientations.get(key, np.array([1.0, 0.0, 0.0, 0.0]))
       task.set_target(mink.SE3(np.r_[quat, positions[key]]))
-    tasks = [*self.tasks.values(), self.posture]
+    self.previous.set_target(self.configuration.q)
+    tasks = [*self.tasks.values(), self.posture, self.previous]
     for _ in range(iterations):
       velocity = mink.solve_ik(self.configuration, tasks, 1.0, "daqp",
                                damping=self.settings.damping, limits=self.limits)
@@ -159,11 +165,17 @@ def _solve_all(solver: _Solver, targets: Targets, start: np.ndarray,
   for i in range(t):
     if stance is not None:
       for f, side in enumerate(SIDES):
-        solver.set_foot_cost(f"{side}_foot", bool(stance[i, f]))
+        solver.set_foot_cost(f"{side}_foot", float(stance[i, f]))
     out[i] = solver.solve({k: v[i] for k, v in targets.positions.items()},
                           {k: v[i] for k, v in targets.orientations.items()},
                           s.first_frame_iterations if i == 0 else s.iterations)
   return out
+
+
+def _runs(column: np.ndarray):
+  """(start, end) of each run of True in a boolean column."""
+  edges = np.flatnonzero(np.diff(np.r_[0, column.astype(int), 0]))
+  return zip(edges[::2], edges[1::2])
 
 
 def stance_mask(sole_height: np.ndarray, foot_pos: np.ndarray, times: np.ndarray,
@@ -173,35 +185,45 @@ def stance_mask(sole_height: np.ndarray, foot_pos: np.ndarray, times: np.ndarray
   speed = np.linalg.norm(np.gradient(foot_pos[..., :2], times, axis=0), axis=-1)
   mask = (sole_height < settings.stance_height) & (speed < settings.stance_speed)
   for f in range(mask.shape[1]):
-    edges = np.flatnonzero(np.diff(np.r_[0, mask[:, f].astype(int), 0]))
-    for start, end in zip(edges[::2], edges[1::2]):
+    for start, end in list(_runs(mask[:, f])):
       if end - start < settings.stance_min_frames:
         mask[start:end, f] = False
   return mask
 
 
-def _runs(column: np.ndarray):
-  edges = np.flatnonzero(np.diff(np.r_[0, column.astype(int), 0]))
-  return zip(edges[::2], edges[1::2])
-
-
 def _planted(targets: Targets, feet: np.ndarray, foot_quat: np.ndarray, stance: np.ndarray,
-             ankle_height: np.ndarray) -> Targets:
-  """Targets with each standing foot held still and flat on the floor: its mean planar
-  position over the stance, its ankle at the flat-foot height, its mean heading."""
-  positions = dict(targets.positions)
-  orientations = dict(targets.orientations)
+             ankle_height: np.ndarray, blend_frames: int) -> tuple[Targets, np.ndarray]:
+  """Targets with each standing foot held still and flat on the floor (its mean planar
+  position over the stance, its ankle at the flat-foot height, its mean heading), and
+  the [T, 2] weight of standing. The weight ramps over `blend_frames` frames on either
+  side of a stance, so a foot eases onto and off its anchor instead of jumping."""
+  positions, orientations = dict(targets.positions), dict(targets.orientations)
+  t = stance.shape[0]
+  weights = np.zeros(stance.shape)
+  ramp = np.arange(1, blend_frames + 1) / (blend_frames + 1)
   for f, side in enumerate(SIDES):
     key = f"{side}_foot"
-    pos, quat = positions[key].copy(), orientations[key].copy()
+    pos, rot = positions[key].copy(), rotations(orientations[key])
+    quat = quats(rot)
     for start, end in _runs(stance[:, f]):
-      pos[start:end, :2] = feet[start:end, f, :2].mean(axis=0)
-      pos[start:end, 2] = ankle_height[f]
+      anchor = np.r_[feet[start:end, f, :2].mean(axis=0), ankle_height[f]]
       x_axis = rotations(foot_quat[start:end, f]).apply([1.0, 0.0, 0.0])
-      heading = np.arctan2(x_axis[:, 1].mean(), x_axis[:, 0].mean())
-      quat[start:end] = quats(Rotation.from_euler("z", heading))
+      flat = Rotation.from_euler("z", np.arctan2(x_axis[:, 1].mean(), x_axis[:, 0].mean()))
+      lo, hi = max(0, start - blend_frames), min(t, end + blend_frames)
+      w = np.ones(hi - lo)
+      w[:start - lo] = ramp[blend_frames - (start - lo):]
+      w[len(w) - (hi - end):] = ramp[::-1][:hi - end]
+      span = slice(lo, hi)
+      keep = w >= weights[span, f]   # overlapping ramps: the stronger stance wins
+      w = np.where(keep, w, weights[span, f])
+      weights[span, f] = w
+      blended = pos[span] * (1 - w[:, None]) + anchor * w[:, None]
+      pos[span] = np.where(keep[:, None], blended, pos[span])
+      for i in np.flatnonzero(keep):
+        q = Slerp([0.0, 1.0], Rotation.concatenate([rot[lo + i], flat]))([w[i]])
+        quat[lo + i] = quats(q)[0]
     positions[key], orientations[key] = pos, quat
-  return Targets(positions, orientations)
+  return Targets(positions, orientations), weights
 
 
 def _sliding(feet: np.ndarray, stance: np.ndarray, times: np.ndarray) -> float:
@@ -234,6 +256,11 @@ def retarget(human: HumanMotion, kin: RobotKinematics,
   start[kin.root_qpos:kin.root_qpos + 3] = targets.positions["pelvis"][0]
   start[kin.root_qpos + 3:kin.root_qpos + 7] = targets.orientations["pelvis"][0]
   first = _solve_all(solver, targets, start)
+  if human.loop:
+    # Solve the cycle again from where it ended, so that its start continues its end
+    # on the same IK branch (`repeat` closes what the source's loop leaves open).
+    start[kin.qpos_index] = first[-1, kin.qpos_index]
+    first = _solve_all(solver, targets, start)
 
   # Ground the first pass, then plant the standing feet and solve again.
   poses = kin.forward(first)
@@ -248,14 +275,11 @@ def retarget(human: HumanMotion, kin: RobotKinematics,
   sliding_before = _sliding(feet, stance, human.times)
   rest = kin.forward(np.array(kin.model.qpos0, np.float64)[None])
   ankle_height = (rest.body_pos[0, foot_ids, 2] - kin.sole_heights(rest)[0])
-  planted = _planted(shifted, feet, foot_quat, stance, ankle_height)
-  second = _solve_all(solver, planted, first[0], stance)
+  planted, weights = _planted(shifted, feet, foot_quat, stance, ankle_height,
+                              settings.stance_blend_frames)
+  second = _solve_all(solver, planted, first[0], weights)
 
-  # Nothing below the floor: lift the frames where a body still reaches under it.
-  poses = kin.forward(second)
-  second[:, kin.root_qpos + 2] += np.maximum(0.0, -kin.lowest_body_point(poses))
-  poses = kin.forward(second)
-  feet = poses.body_pos[:, foot_ids]
+  feet = kin.forward(second).body_pos[:, foot_ids]
   meta = {
       "name": human.name, "source": human.source, "loop": human.loop,
       **_fit(kin, second, shifted),
@@ -267,4 +291,4 @@ def retarget(human: HumanMotion, kin: RobotKinematics,
   root_pos, root_quat, joint_pos = kin.split_qpos(second)
   states = sample_states(human.times, States(root_pos, root_quat, joint_pos),
                          uniform_times(0.0, human.times[-1], fps))
-  return build(kin, fps, states, meta)
+  return clear_floor(build(kin, fps, states, meta), kin)
