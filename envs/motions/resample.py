@@ -102,15 +102,16 @@ def _align(states: States, to: States) -> States:
   return _planar_move(states, yaw, states.root_pos[0, :2], to.root_pos[-1, :2])
 
 
-def close_loop(states: States, blend_frames: int) -> States:
+def close_loop(states: States, blend_frames: int, joint_range: np.ndarray) -> States:
   """A cycle whose last frame has the first frame's joints and root height: the last
-  `blend_frames` frames ease into them (mocap loops seldom close exactly)."""
+  `blend_frames` frames ease into them (mocap loops seldom close exactly), joints kept
+  inside `joint_range` [J, 2]."""
   n = max(1, min(blend_frames, len(states) // 3))
   w = np.r_[_smoothstep(n - 1), 1.0][:, None] if n > 1 else np.ones((1, 1))
   joints, root_pos = states.joint_pos.copy(), states.root_pos.copy()
   joints[-n:] += w * (joints[0] - joints[-1])
   root_pos[-n:, 2] += w[:, 0] * (root_pos[0, 2] - root_pos[-1, 2])
-  return States(root_pos, states.root_quat, joints)
+  return States(root_pos, states.root_quat, np.clip(joints, *joint_range.T))
 
 
 def repeat(clip: MotionClip, count: int, kin: RobotKinematics,
@@ -120,7 +121,8 @@ def repeat(clip: MotionClip, count: int, kin: RobotKinematics,
   displaced (`close_loop` over `blend_s`): it is kept once, at the very end."""
   if count < 1:
     raise MotionError(f"repeat: count={count!r}; allowed: an integer >= 1")
-  closed = close_loop(States.of(clip), int(round(blend_s * clip.fps))) if count > 1 else States.of(clip)
+  closed = (close_loop(States.of(clip), int(round(blend_s * clip.fps)), kin.joint_range)
+            if count > 1 else States.of(clip))
   cycle = closed
   parts = [cycle.take(slice(0, -1))]
   for _ in range(count - 1):
