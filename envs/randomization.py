@@ -1,7 +1,7 @@
 """Per-environment domain randomisation of the MJX model, in the form Brax's
 DomainRandomizationVmapWrapper takes: `fn(sys, rng) -> (batched sys, in_axes)`; the
 wrapper swaps the batched model into `env.sys` inside its vmap, so the env must read
-every physical parameter from `self.sys` (velocity.py does).
+every physical parameter from `self.sys` (envs/humanoid.py does).
 
 Push perturbations are not model changes; they happen in the env's step."""
 
@@ -16,6 +16,8 @@ import ml_collections
 import mujoco
 import numpy as np
 from mujoco import mjx
+
+from envs.checks import check, check_range
 
 RANDOMIZED_FIELDS = ("geom_friction", "pair_friction", "body_mass", "body_inertia",
                      "body_ipos", "actuator_gainprm", "actuator_biasprm")
@@ -33,6 +35,18 @@ def default_randomization_config() -> ml_collections.ConfigDict:
       push_interval_s=(5.0, 15.0),
       push_velocity=0.5,              # m/s, max planar velocity kick (uniform per axis)
   ))
+
+
+def check_randomization_config(d: ml_collections.ConfigDict, ctrl_dt: float) -> None:
+  """The `domain_randomization` section; pushes come at most once per control step."""
+  check_range("domain_randomization.floor_friction", d.floor_friction, lower=1e-3)
+  check_range("domain_randomization.link_mass_scale", d.link_mass_scale, lower=1e-3)
+  check_range("domain_randomization.base_mass_offset", d.base_mass_offset)
+  check_range("domain_randomization.base_com_offset", d.base_com_offset)
+  check_range("domain_randomization.kp_scale", d.kp_scale, lower=1e-3)
+  check_range("domain_randomization.kd_scale", d.kd_scale, lower=0.0)
+  check_range("domain_randomization.push_interval_s", d.push_interval_s, lower=ctrl_dt)
+  check(d.push_velocity >= 0, "domain_randomization.push_velocity", d.push_velocity, ">= 0")
 
 
 @dataclasses.dataclass(frozen=True)

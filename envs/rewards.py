@@ -1,8 +1,8 @@
 """Reward terms of the velocity-tracking tasks (the paper's velocity reward table).
 
 Each term is a small pure function of explicit arrays that returns the UNWEIGHTED value;
-`velocity.py` multiplies it by its weight (and by ctrl_dt, see `REWARD_TERMS`) exactly
-once. Penalties return non-negative values and carry negative weights.
+the task multiplies it by its weight (and by ctrl_dt, envs/humanoid.py `_weigh`)
+exactly once. Penalties return non-negative values and carry negative weights.
 """
 
 from __future__ import annotations

@@ -13,6 +13,8 @@ import ml_collections
 import mujoco
 import numpy as np
 
+from envs.checks import check, check_range
+
 TERRAIN_TYPES = ("random_noise", "pyramid_slope", "inverted_pyramid_slope",
                  "pyramid_stairs", "inverted_pyramid_stairs")
 
@@ -43,6 +45,33 @@ def default_terrain_config() -> ml_collections.ConfigDict:
       scan_x=(-0.5, 0.5, 11),  # height-scan grid in the base yaw frame: start, stop, n
       scan_y=(-0.3, 0.3, 7),
   ))
+
+
+def check_terrain_config(tr: ml_collections.ConfigDict) -> None:
+  """The `terrain` section."""
+  check(not tr.curriculum or tr.enabled, "terrain.curriculum", tr.curriculum,
+        "False unless terrain.enabled")
+  if not tr.enabled:
+    return
+  bad = [k for k in tr.types if k not in TERRAIN_TYPES]
+  check(len(tr.types) >= 1 and not bad, "terrain.types", tuple(tr.types),
+        f"a non-empty subset of {list(TERRAIN_TYPES)}")
+  check(isinstance(tr.num_levels, int) and tr.num_levels >= 1, "terrain.num_levels",
+        tr.num_levels, "an integer >= 1")
+  check(tr.horizontal_scale > 0, "terrain.horizontal_scale", tr.horizontal_scale, "> 0")
+  check(0 < tr.platform_size < tr.tile_size, "terrain.platform_size", tr.platform_size,
+        f"(0, terrain.tile_size={tr.tile_size})")
+  check(tr.border >= 0, "terrain.border", tr.border, ">= 0")
+  check(tr.max_slope >= 0, "terrain.max_slope", tr.max_slope, ">= 0")
+  check_range("terrain.step_height", tr.step_height, lower=0.0)
+  check(tr.step_width > 0, "terrain.step_width", tr.step_width, "> 0")
+  check_range("terrain.noise_amplitude", tr.noise_amplitude, lower=0.0)
+  check(0 <= tr.max_spawn_level < tr.num_levels, "terrain.max_spawn_level",
+        tr.max_spawn_level, f"[0, terrain.num_levels-1={tr.num_levels - 1}]")
+  for k in ("scan_x", "scan_y"):
+    v = tr[k]
+    check(len(v) == 3 and v[0] <= v[1] and int(v[2]) >= 1, f"terrain.{k}", v,
+          "(start, stop, count) with start <= stop and count >= 1")
 
 
 @dataclasses.dataclass(frozen=True)

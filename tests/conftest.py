@@ -22,8 +22,8 @@ def _has_gpu() -> bool:
 
 
 def _has_warp() -> bool:
-  from envs import velocity
-  return velocity.warp_installed()
+  from envs import physics
+  return physics.warp_installed()
 
 
 def pytest_collection_modifyitems(config, items):

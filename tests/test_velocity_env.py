@@ -1,4 +1,5 @@
-"""Velocity-tracking tasks (envs/velocity.py) on CPU with a few envs.
+"""Velocity-tracking tasks (envs/velocity/ on envs/humanoid.py and envs/physics.py) on CPU
+with a few envs.
 
 Compiles are shared: one module fixture runs Brax's full training stack
 (DomainRandomizationVmapWrapper + EpisodeWrapper + AutoResetWrapper) on Oli flat; the
@@ -20,7 +21,7 @@ import pytest
 from brax.envs.wrappers import training
 
 import envs
-from envs import rewards, velocity
+from envs import physics, rewards, velocity
 from pvp_jax.training import physics_impl
 
 OLI = "LimX-Oli-31dof-Velocity"
@@ -526,11 +527,11 @@ def test_physics_options_reach_the_model():
   assert m.npair == 2 and all(floor in pair for pair in zip(m.pair_geom1, m.pair_geom2))
   default = envs.make(OLI).mj_model
   assert default.npair == 7   # feet-floor + 5 leg self-collision pairs
-  assert default.opt.jacobian == velocity.resolve_jacobian("auto", jax.default_backend())
+  assert default.opt.jacobian == physics.resolve_jacobian("auto", jax.default_backend())
   # auto: sparse on XLA:CPU (faster; dense deadlocks jaxlib 0.10 from 64 envs), else MuJoCo's
-  assert velocity.resolve_jacobian("auto", "cpu") == mujoco.mjtJacobian.mjJAC_SPARSE
-  assert velocity.resolve_jacobian("auto", "gpu") == mujoco.mjtJacobian.mjJAC_AUTO
-  assert velocity.resolve_jacobian("dense", "cpu") == mujoco.mjtJacobian.mjJAC_DENSE
+  assert physics.resolve_jacobian("auto", "cpu") == mujoco.mjtJacobian.mjJAC_SPARSE
+  assert physics.resolve_jacobian("auto", "gpu") == mujoco.mjtJacobian.mjJAC_AUTO
+  assert physics.resolve_jacobian("dense", "cpu") == mujoco.mjtJacobian.mjJAC_DENSE
   with pytest.raises(TypeError, match=r"physics\.self_collisions' got 'no'"):
     envs.make(OLI, physics=dict(self_collisions="no"))
   # only the sensors the task reads are simulated (MJX evaluates all at every substep)
@@ -542,7 +543,7 @@ def test_physics_options_reach_the_model():
   damped = mujoco.MjModel.from_xml_string(
       '<mujoco><worldbody><body><joint damping="0.1"/><geom size="0.1"/></body>'
       '</worldbody></mujoco>')
-  velocity.apply_physics_options(damped, envs.default_config(OLI))
+  physics.apply_physics_options(damped, envs.default_config(OLI))
   assert not damped.opt.disableflags & eulerdamp
 
 
@@ -691,32 +692,32 @@ def test_warp_buffers_bound_the_pairs_contacts():
   # Oli: 2 foot boxes on the plane (4 each) + 5 capsule pairs; 4 rows per pyramidal contact
   g1, oli = envs.make(G1), envs.make(OLI)
   limited = lambda env: int(env.mj_model.jnt_limited.sum())  # noqa: E731
-  assert velocity.warp_buffer_sizes(g1.mj_model, g1.config) == (22, 88 + limited(g1))
-  assert velocity.warp_buffer_sizes(oli.mj_model, oli.config) == (18, 72 + limited(oli))
+  assert physics.warp_buffer_sizes(g1.mj_model, g1.config) == (22, 88 + limited(g1))
+  assert physics.warp_buffer_sizes(oli.mj_model, oli.config) == (18, 72 + limited(oli))
   cfg = envs.default_config(OLI)
   cfg.physics.update(warp_contacts_per_env=5, warp_constraints_per_env=7)
-  assert velocity.warp_buffer_sizes(oli.mj_model, cfg) == (5, 7)
+  assert physics.warp_buffer_sizes(oli.mj_model, cfg) == (5, 7)
 
 
 def test_auto_impl_is_warp_on_one_gpu_only(capsys):
-  assert velocity.resolve_impl("auto", "gpu", warp=True) == "warp"
-  assert velocity.resolve_impl("auto", "gpu", warp=True, num_devices=2) == "jax"
-  assert velocity.resolve_impl("warp", "gpu", warp=True, num_devices=2) == "warp"  # refused later
-  assert velocity.resolve_impl("auto", "cpu", warp=True) == "jax"
-  assert velocity.resolve_impl("jax", "gpu", warp=True) == "jax"
-  assert velocity.resolve_impl("warp", "cpu", warp=True) == "warp"
+  assert physics.resolve_impl("auto", "gpu", warp=True) == "warp"
+  assert physics.resolve_impl("auto", "gpu", warp=True, num_devices=2) == "jax"
+  assert physics.resolve_impl("warp", "gpu", warp=True, num_devices=2) == "warp"  # refused later
+  assert physics.resolve_impl("auto", "cpu", warp=True) == "jax"
+  assert physics.resolve_impl("jax", "gpu", warp=True) == "jax"
+  assert physics.resolve_impl("warp", "cpu", warp=True) == "warp"
   assert capsys.readouterr().out == ""
-  assert velocity.resolve_impl("auto", "gpu", warp=False) == "jax"
+  assert physics.resolve_impl("auto", "gpu", warp=False) == "jax"
   assert "warp-lang does not load" in capsys.readouterr().out
   # the env holds the backend it runs (the trainer, the bench and the evaluator read it)
   assert physics_impl(envs.make(OLI, physics=dict(impl="auto"))) == "jax"
-  with pytest.raises(ValueError, match=r"physics\.impl='wrap'.*'auto'"):
+  with pytest.raises(ValueError, match=r"'physics\.impl' got 'wrap'.*'auto'"):
     envs.make(OLI, physics=dict(impl="wrap"))
 
 
-@pytest.mark.skipif(velocity.warp_installed(), reason="warp-lang is installed")
+@pytest.mark.skipif(physics.warp_installed(), reason="warp-lang is installed")
 def test_warp_impl_without_warp_lang_fails_naming_the_key():
-  with pytest.raises(ValueError, match=r"physics\.impl='warp'.*warp-lang"):
+  with pytest.raises(ValueError, match=r"'physics\.impl' got 'warp'.*warp-lang"):
     envs.make(OLI, physics=dict(impl="warp"))
 
 
@@ -746,7 +747,7 @@ def test_warp_physics_matches_mjx_jax_and_replaces_a_nonfinite_state(batched):
 @pytest.mark.warp
 def test_warp_buffers_fail_below_the_stand_pose_and_report_an_overflow(capfd):
   # a standing G1 touches the floor with 8 foot spheres
-  with pytest.raises(ValueError, match=r"physics\.warp_contacts_per_env=4.*>= 8"):
+  with pytest.raises(ValueError, match=r"'physics\.warp_contacts_per_env' got 4.*>= 8"):
     envs.make(G1, physics=dict(impl="warp", warp_contacts_per_env=4))
   # a batch of 4 envs on a contact pool sized for one: 22 < 4 * 8 (for_batch sizes a copy;
   # the env it was called on stays sized for one)
