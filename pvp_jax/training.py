@@ -171,6 +171,24 @@ class Trainer:
       return tuple(range(self.proprio_dim, self.proprio_dim + len(self.pvp_indices)))
     return tuple(int(i) for i in self.pvp_indices)
 
+  @functools.cached_property
+  def optimizer(self) -> optax.GradientTransformation:
+    """The actor-critic's Adam (global-norm clipped); built once, every minibatch update
+    sets its learning rate in the state (ppo.with_lr)."""
+    return ppo.make_optimizer(float(self.config.ppo.learning_rate),
+                              float(self.config.ppo.max_grad_norm))
+
+  @functools.cached_property
+  def srl_optimizer(self) -> optax.GradientTransformation:
+    """The SRL heads' Adam: PPO's learning rate, no clipping."""
+    return ppo.make_optimizer(float(self.config.ppo.learning_rate), None)
+
+  @functools.cached_property
+  def student_optimizer(self) -> optax.GradientTransformation:
+    """The tsd student's Adam."""
+    return ppo.make_optimizer(float(self.config.tsd.student_lr),
+                              float(self.config.tsd.max_grad_norm))
+
   @property
   def encoder_key(self) -> str:
     return "policy_encoder" if self.config.srl.target_encoder == "policy" else "value_encoder"
@@ -213,9 +231,7 @@ class Trainer:
     k_net, k_srl, k_student, k_rng = jax.random.split(rng, 4)
     params = self.net.init(k_net)
     lr = jnp.asarray(self.config.ppo.learning_rate, jnp.float32)
-    opt = ppo.make_optimizer(float(self.config.ppo.learning_rate),
-                             float(self.config.ppo.max_grad_norm))
-    fields = dict(params=params, opt_state=opt.init(params), lr=lr, rng=k_rng)
+    fields = dict(params=params, opt_state=self.optimizer.init(params), lr=lr, rng=k_rng)
     if self.config.normalize_observations:
       spec = {"state": jnp.zeros((self.proprio_dim,)),
               "privileged_state": jnp.zeros((self.privileged_dim,))}
@@ -225,22 +241,17 @@ class Trainer:
     if self.method is not None:
       srl_state = self.method.init(k_srl, self._srl_dims(), params[self.encoder_key])
       fields["srl"] = srl_state
-      fields["srl_opt_state"] = ppo.make_optimizer(
-          float(self.config.ppo.learning_rate), None).init(srl_state.params)
+      fields["srl_opt_state"] = self.srl_optimizer.init(srl_state.params)
     if self.is_tsd:
       student = tsd.init_student(self.student_net, k_student)
       fields["student"] = student
-      fields["student_opt_state"] = self._student_optimizer().init(student)
+      fields["student_opt_state"] = self.student_optimizer.init(student)
     return LearnerState(**fields)
 
   def _srl_dims(self) -> SRLDims:
     if self.encoder_key == "policy_encoder":
       return SRLDims(self.net.actor_dim, self.net.policy_feature_dim, self.net.action_dim)
     return SRLDims(self.net.critic_dim, self.net.value_feature_dim, self.net.action_dim)
-
-  def _student_optimizer(self):
-    return ppo.make_optimizer(float(self.config.tsd.student_lr),
-                              float(self.config.tsd.max_grad_norm))
 
   # ---- sharding
   def _state_shardings(self, state: TrainState):
@@ -355,7 +366,7 @@ class Trainer:
     action = mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape)
     log_prob = ppo.gaussian_log_prob(action, mean, log_std)
     if student_acts is not None:
-      student = tsd.student_mean(self.student_net, learner.student, nobs["state"])
+      student = self.student_net.policy_mean(learner.student, nobs["state"])
       action = jnp.where(student_acts, student, action)
     value = self.net.value(learner.params, self.critic_input(nobs))
     return action, log_prob, mean, value
@@ -548,14 +559,12 @@ class Trainer:
     if cfg.lr_schedule == "adaptive":
       lr = ppo.adaptive_lr(lr, losses["kl"], float(cfg.desired_kl), float(cfg.lr_factor),
                            float(cfg.lr_min), float(cfg.lr_max))
-    optimizer = ppo.make_optimizer(float(cfg.learning_rate), float(cfg.max_grad_norm))
-    updates, opt_state = optimizer.update(grads, ppo.with_lr(learner.opt_state, lr),
-                                          learner.params)
+    updates, opt_state = self.optimizer.update(grads, ppo.with_lr(learner.opt_state, lr),
+                                               learner.params)
     new = learner.replace(params=optax.apply_updates(learner.params, updates),
                           opt_state=opt_state, lr=lr)
     if use_srl:
-      srl_optimizer = ppo.make_optimizer(float(cfg.learning_rate), None)
-      srl_updates, srl_opt_state = srl_optimizer.update(
+      srl_updates, srl_opt_state = self.srl_optimizer.update(
           srl_grads, ppo.with_lr(learner.srl_opt_state, lr), srl_params)
       new_srl_params = optax.apply_updates(srl_params, srl_updates)
       new_extra = self.method.post_update(extra, new_srl_params, new.params[self.encoder_key])
@@ -627,14 +636,14 @@ class Trainer:
     flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
     proprio = flat(nobs["state"])
     teacher_action = self.net.policy_mean(learner.params, flat(self.actor_input(nobs)))
-    optimizer = self._student_optimizer()
 
     def minibatch(learner, idx, key):
       del key
       loss, grads = jax.value_and_grad(functools.partial(tsd.distill_loss, self.student_net))(
           learner.student, proprio[idx], teacher_action[idx])
       finite = jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
-      updates, opt_state = optimizer.update(grads, learner.student_opt_state, learner.student)
+      updates, opt_state = self.student_optimizer.update(grads, learner.student_opt_state,
+                                                         learner.student)
       new = learner.replace(student=optax.apply_updates(learner.student, updates),
                             student_opt_state=opt_state)
       learner = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, learner)
@@ -675,7 +684,7 @@ class Trainer:
         x = (x - params["obs_mean"]) / params["obs_std"]
       if slot:
         x = jnp.concatenate([x, jnp.zeros(x.shape[:-1] + (slot,), x.dtype)], axis=-1)
-      return tsd.student_mean(net, params["actor"], x)
+      return net.policy_mean(params["actor"], x)
     return act
 
 

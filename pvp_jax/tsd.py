@@ -30,13 +30,9 @@ def init_student(net: ActorCritic, rng: jax.Array) -> dict:
   return {"policy_encoder": params["policy_encoder"], "policy_head": params["policy_head"]}
 
 
-def student_mean(net: ActorCritic, params: dict, proprio: jax.Array) -> jax.Array:
-  z = net.encode("policy_encoder", params["policy_encoder"], proprio)
-  return net.modules["policy_head"].apply(params["policy_head"], z)
-
-
 def distill_loss(net: ActorCritic, params: dict, proprio: jax.Array,
                  teacher_action: jax.Array) -> jax.Array:
-  """Mean squared error to the teacher's (stop-gradient) mean action."""
-  diff = student_mean(net, params, proprio) - jax.lax.stop_gradient(teacher_action)
+  """Mean squared error of the student's mean action (`ActorCritic.policy_mean`, which
+  reads the actor part of the params only) to the teacher's (stop-gradient) one."""
+  diff = net.policy_mean(params, proprio) - jax.lax.stop_gradient(teacher_action)
   return jnp.mean(diff ** 2)

@@ -12,7 +12,7 @@ import optax
 import pytest
 
 from pvp_jax import ppo, training
-from pvp_jax.config import tiny_config
+from pvp_jax.config import SRL_METHODS, ConfigError, tiny_config
 from pvp_jax.networks import MLP, ActorCritic
 from pvp_jax.srl import SlotView, SRLDims, make_method
 from pvp_jax.srl import augmentations as aug
@@ -39,6 +39,20 @@ def pvp_setup():
   full = jax.random.normal(k[2], (64, 6))
   batch = {"view_full": full, "view_masked": full.at[:, 4:].set(0.0)}
   return method, enc_params, state, batch
+
+
+def test_make_method_builds_every_configurable_method():
+  """config.SRL_METHODS, which validation checks srl.method against, is the list of
+  what make_method builds."""
+  cfg = tiny_config()
+  for name in SRL_METHODS:
+    cfg.srl.method = name
+    method = make_method(cfg.srl)
+    assert (method is None) if name == "none" else (method.name == name)
+  cfg.srl.method = "byol"
+  with pytest.raises(ConfigError, match=re.escape(f"got 'byol'; allowed: one of "
+                                                  f"{list(SRL_METHODS)}")):
+    make_method(cfg.srl)
 
 
 def test_negative_cosine_stops_gradient():

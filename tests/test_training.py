@@ -126,6 +126,17 @@ def test_nonfinite_update_is_skipped_and_counted(two_iterations):
   assert np.all(np.isfinite(jax.tree.leaves(s1.env_state.obs)[0]))  # env guards actions
 
 
+@pytest.mark.parametrize("method", ["pvp", "tsd"])  # the PPO, SRL and student Adams
+def test_the_update_builds_no_optimizer(two_iterations, method, monkeypatch):
+  """The trainer's optimisers are built once; a traced train step makes none."""
+  from pvp_jax import ppo
+  trainer, s0, _, _ = two_iterations[method]
+  built = []
+  monkeypatch.setattr(ppo, "make_optimizer", lambda *a, **k: built.append(a))
+  jax.eval_shape(trainer.train_step, s0)
+  assert built == []
+
+
 def test_timeout_keeps_the_final_observation():
   env = envs.make("PointMass-Velocity")
   wrapped = wrap_env(env, episode_length=3, num_envs_total=2)

@@ -32,6 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from pvp_jax.config import SRL_METHODS, ConfigError
+
 
 @struct.dataclass
 class SlotView:
@@ -92,9 +94,10 @@ def masked_mean(values: jax.Array, mask: jax.Array) -> jax.Array:
 
 def make_method(srl_config, matmul_align: int = 1,
                 compute_dtype: str = "float32") -> SRLMethod | None:
-  """The method named by `srl_config.method` ('none' -> None); `matmul_align` and
-  `compute_dtype` as the networks' (`network.matmul_align`, `network.compute_dtype`), so
-  the SRL layers compute like the encoders they train."""
+  """The method named by `srl_config.method` ('none' -> None), one of config.SRL_METHODS
+  (the one list of method names); `matmul_align` and `compute_dtype` as the networks'
+  (`network.matmul_align`, `network.compute_dtype`), so the SRL layers compute like the
+  encoders they train."""
   from pvp_jax.srl import pvp, simsiam, spr, vae  # noqa: PLC0415 (avoid import cycle)
   builders = {
       "pvp": lambda c: pvp.PvP(c.pvp, compute_dtype),
@@ -102,12 +105,9 @@ def make_method(srl_config, matmul_align: int = 1,
       "spr": lambda c: spr.SPR(c.spr, c.augment, matmul_align, compute_dtype),
       "vae": lambda c: vae.VAE(c.vae, compute_dtype),
   }
+  if srl_config.method not in SRL_METHODS:
+    raise ConfigError(f"config key 'srl.method' got {srl_config.method!r}; allowed: one of "
+                      f"{list(SRL_METHODS)}")
   if srl_config.method == "none":
     return None
-  if srl_config.method not in builders:
-    raise ValueError(f"config key 'srl.method' got {srl_config.method!r}; allowed: "
-                     f"{['none'] + sorted(builders)}")
   return builders[srl_config.method](srl_config)
-
-
-METHOD_NAMES = ("none", "pvp", "simsiam", "spr", "vae")
