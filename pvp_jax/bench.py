@@ -46,8 +46,10 @@ import jax
 import jax.numpy as jnp
 
 from pvp_jax import sweep, train
+from pvp_jax.config import ConfigError
 
 STAGES = ("physics", "env", "rollout", "update", "train")  # the row kinds --skip names
+PROG = "python -m pvp_jax.bench"
 
 
 def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
@@ -265,7 +267,7 @@ def _measured(call: Callable[[], Any], repeats: int, steps: int, profile_dir: st
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m pvp_jax.bench", description=__doc__,
+  parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--config", default="experiments/velocity.py")
   parser.add_argument("--num-envs", default="1024,4096,16384")
@@ -297,10 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
   skip = set(filter(None, args.skip.split(",")))
   try:
     if not skip <= set(STAGES):
-      raise ValueError(f"--skip {args.skip!r}: allowed: a comma list of {', '.join(STAGES)}")
+      raise ConfigError(f"--skip {args.skip!r}: allowed: a comma list of {', '.join(STAGES)}")
     for flag in ("rounds", "repeats", "iterations"):
       if getattr(args, flag) is not None and getattr(args, flag) < 1:
-        raise ValueError(f"--{flag} got {getattr(args, flag)}; allowed: an integer >= 1")
+        raise ConfigError(f"--{flag} got {getattr(args, flag)}; allowed: an integer >= 1")
     overrides = _assignments(args.set, "--set")
     variants = [_variant(v) for v in args.variant] or [("base", {})]
     env_counts = _env_counts(args.num_envs)
@@ -313,21 +315,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         configs[name, num_envs, method] = train.load_config(
             args.config, {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1,
                           "srl.method": method})
-      except (KeyError, TypeError, ValueError) as e:
-        raise type(e)(f"variant {name}, {num_envs} envs, method {method!r}: "
-                      f"{sweep.error_text(e)}") from e
+      except ConfigError as e:
+        raise ConfigError(f"variant {name}, {num_envs} envs, method {method!r}: "
+                          f"{e}") from e
     intervals = {key: int(c.srl.interval) for key, c in configs.items() if key[2] != "none"}
     if args.iterations is None:
       args.iterations = math.lcm(*intervals.values()) if intervals else 1
     for (name, num_envs, method), interval in intervals.items():
       if "train" not in skip and args.iterations % interval:
         # else the timed calls would hold a varying share of SRL iterations
-        raise ValueError(f"variant {name}, {num_envs} envs, method {method!r}: --iterations "
-                         f"{args.iterations} with config key 'srl.interval' {interval}: a "
-                         f"timed call must hold whole intervals; allowed: a multiple of "
-                         f"{interval}")
-  except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
-    parser.error(sweep.error_text(e))
+        raise ConfigError(f"variant {name}, {num_envs} envs, method {method!r}: --iterations "
+                          f"{args.iterations} with config key 'srl.interval' {interval}: a "
+                          f"timed call must hold whole intervals; allowed: a multiple of "
+                          f"{interval}")
+  except ConfigError as e:
+    train.exit_with_usage_error(PROG, e)
   from pvp_jax.training import make_trainer, physics_impl  # noqa: PLC0415
 
   rows, retimers = [], []  # retimers: (row, key, re-timer) for the rounds
@@ -420,17 +422,17 @@ def _env_counts(text: str) -> list[int]:
   except ValueError:
     counts = []
   if not counts or min(counts) < 1:
-    raise ValueError(f"--num-envs {text!r}: allowed: a comma list of integers >= 1, "
-                     "e.g. 1024,4096")
+    raise ConfigError(f"--num-envs {text!r}: allowed: a comma list of integers >= 1, "
+                      "e.g. 1024,4096")
   return counts
 
 
 def _variant(text: str) -> tuple[str, dict[str, Any]]:
   """'NAME KEY=VALUE ...' -> (NAME, overrides)."""
-  name, *items = text.split()
-  if "=" in name:
-    raise ValueError(f"--variant {text!r}: starts with a name, then KEY=VALUE items; "
-                     "e.g. --variant 'dt005 env.overrides.sim_dt=0.005'")
+  name, *items = text.split() or [""]
+  if not name or "=" in name:
+    raise ConfigError(f"--variant {text!r}: starts with a name, then KEY=VALUE items; "
+                      "e.g. --variant 'dt005 env.overrides.sim_dt=0.005'")
   return name, _assignments(items, f"--variant {name}")
 
 

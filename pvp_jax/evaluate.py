@@ -75,6 +75,7 @@ from mujoco import mjx
 from mujoco import rollout as mj_rollout
 
 from envs.velocity import VelocityEnv
+from pvp_jax.config import ConfigError
 
 PHYSICS = ("mjx", "reference", "both")
 # (absolute, relative) tolerance of each KPI: pass if |mjx - ref| <= max(abs, rel*|ref|).
@@ -192,9 +193,9 @@ class ReferenceVelocityEnv(VelocityEnv):
                reference: ReferencePhysics = ReferencePhysics(), nthread: int | None = None):
     dr = config.domain_randomization.enabled
     if dr:
-      raise ValueError("reference physics: env key domain_randomization.enabled got True; "
-                       "allowed: False (the MuJoCo C reference runs the nominal model; "
-                       "--keep-randomization works with --physics mjx only)")
+      raise ConfigError("reference physics: env key domain_randomization.enabled got True; "
+                        "allowed: False (the MuJoCo C reference runs the nominal model; "
+                        "--keep-randomization works with --physics mjx only)")
     check_reference(reference, float(config.ctrl_dt))
     super().__init__(config)
     self.reference = reference
@@ -231,15 +232,15 @@ def reference_steps(reference: ReferencePhysics, ctrl_dt: float) -> int:
 def check_reference(reference: ReferencePhysics, ctrl_dt: float) -> None:
   """Names the flag, the value and what is allowed."""
   if not (isinstance(reference.dt, (int, float)) and reference.dt > 0):
-    raise ValueError(f"--reference-dt got {reference.dt!r}; allowed: a number > 0")
+    raise ConfigError(f"--reference-dt got {reference.dt!r}; allowed: a number > 0")
   ratio = ctrl_dt / reference.dt
   if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-    raise ValueError(f"--reference-dt got {reference.dt!r}; allowed: ctrl_dt={ctrl_dt} "
-                     f"divided by a positive integer (e.g. {ctrl_dt / 10:g}, {ctrl_dt / 5:g})")
+    raise ConfigError(f"--reference-dt got {reference.dt!r}; allowed: ctrl_dt={ctrl_dt} "
+                      f"divided by a positive integer (e.g. {ctrl_dt / 10:g}, {ctrl_dt / 5:g})")
   for flag, value in (("--reference-iterations", reference.iterations),
                       ("--reference-ls-iterations", reference.ls_iterations)):
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-      raise ValueError(f"{flag} got {value!r}; allowed: an integer >= 1")
+      raise ConfigError(f"{flag} got {value!r}; allowed: an integer >= 1")
 
 
 # -------------------------------------------------------------------- envs
@@ -266,12 +267,12 @@ def eval_env_config(config: ml_collections.ConfigDict, sets: dict[str, Any],
     if key == "env.episode_length":  # the time-out, not a task key (episode_length_of)
       continue
     if not key.startswith(prefix) or len(key) == len(prefix):
-      raise ValueError(f"--set {key}={value!r}: allowed keys are env.overrides.<task key> "
-                       "(the task config of the policy's env) and env.episode_length")
+      raise ConfigError(f"--set {key}={value!r}: allowed keys are env.overrides.<task key> "
+                        "(the task config of the policy's env) and env.episode_length")
     try:
       set_dotted(cfg, key[len(prefix):], value)
-    except (KeyError, TypeError) as e:
-      raise type(e)(f"--set {key}={value!r}: {e.args[0] if e.args else e}") from e
+    except ConfigError as e:
+      raise ConfigError(f"--set {key}={value!r}: {e}") from e
   return cfg
 
 
@@ -298,8 +299,8 @@ def episode_length_of(config: ml_collections.ConfigDict, env, sets: dict[str, An
   if length == -1:
     length = getattr(env, "episode_length", None)
   if isinstance(length, bool) or not isinstance(length, int) or length < 1:
-    raise ValueError(f"env.episode_length got {length!r}; allowed: an integer >= 1, or -1 "
-                     "when the env has an integer `episode_length`")
+    raise ConfigError(f"env.episode_length got {length!r}; allowed: an integer >= 1, or -1 "
+                      "when the env has an integer `episode_length`")
   return length
 
 
@@ -472,23 +473,23 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
   kinds = ("mjx", "reference") if physics == "both" else (physics,)
   if "reference" in kinds and not (isinstance(env, VelocityEnv) and hasattr(env, "simulate")
                                    and hasattr(env, "mj_model")):
-    raise ValueError(f"--physics {physics}: the policy's env {config.env.name!r} has no "
-                     "MuJoCo physics to replace (needs a velocity task with simulate() and "
-                     "mj_model, envs/velocity.py); allowed for it: --physics mjx")
+    raise ConfigError(f"--physics {physics}: the policy's env {config.env.name!r} has no "
+                      "MuJoCo physics to replace (needs a velocity task with simulate() and "
+                      "mj_model, envs/velocity.py); allowed for it: --physics mjx")
   sizes = env.observation_size
   if int(np.prod(sizes["state"])) != int(payload["proprio_dim"]) or (
       int(env.action_size) != int(payload["action_dim"])):
     given = " ".join(f"--set {k}={v!r}" for k, v in sets.items()) or "no --set"
-    raise ValueError(f"the evaluation env ({given}) has proprio dim "
-                     f"{int(np.prod(sizes['state']))} and {env.action_size} actions; the "
-                     f"policy {policy_path} takes {payload['proprio_dim']} and gives "
-                     f"{payload['action_dim']}")
+    raise ConfigError(f"the evaluation env ({given}) has proprio dim "
+                      f"{int(np.prod(sizes['state']))} and {env.action_size} actions; the "
+                      f"policy {policy_path} takes {payload['proprio_dim']} and gives "
+                      f"{payload['action_dim']}")
   policy = load_policy(policy_path, env=env)
   ctrl_dt = ctrl_dt_of(env)
   num_steps = int(round(seconds / ctrl_dt))
   if num_steps < 1:
-    raise ValueError(f"--seconds got {seconds}; allowed: at least one control step "
-                     f"(ctrl_dt={ctrl_dt} s)")
+    raise ConfigError(f"--seconds got {seconds}; allowed: at least one control step "
+                      f"(ctrl_dt={ctrl_dt} s)")
   episode_length = episode_length_of(config, env, sets)
   envs_by_kind = {"mjx": env}
   if "reference" in kinds:
@@ -544,11 +545,11 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
 
 def check_run_args(physics: str, num_envs: int, seconds: float) -> None:
   if physics not in PHYSICS:
-    raise ValueError(f"--physics got {physics!r}; allowed: one of {list(PHYSICS)}")
+    raise ConfigError(f"--physics got {physics!r}; allowed: one of {list(PHYSICS)}")
   if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-    raise ValueError(f"--num-envs got {num_envs!r}; allowed: an integer >= 1")
+    raise ConfigError(f"--num-envs got {num_envs!r}; allowed: an integer >= 1")
   if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
-    raise ValueError(f"--seconds got {seconds!r}; allowed: a number > 0")
+    raise ConfigError(f"--seconds got {seconds!r}; allowed: a number > 0")
 
 
 # -------------------------------------------------------------------------- output
@@ -621,14 +622,14 @@ def parse_tolerances(entries: Sequence[str]) -> dict[str, tuple[float, float]]:
     key, sep, value = entry.partition("=")
     parts = value.split(",")
     if not sep or key not in DEFAULT_TOLERANCES or len(parts) != 2:
-      raise ValueError(f"--tolerance {entry!r}: expected KPI=ABS,REL with KPI one of "
-                       f"{list(DEFAULT_TOLERANCES)}, e.g. lin_vel_error=0.05,0.15")
+      raise ConfigError(f"--tolerance {entry!r}: expected KPI=ABS,REL with KPI one of "
+                        f"{list(DEFAULT_TOLERANCES)}, e.g. lin_vel_error=0.05,0.15")
     try:
       tol = (float(parts[0]), float(parts[1]))
     except ValueError as e:
-      raise ValueError(f"--tolerance {entry!r}: ABS and REL must be numbers") from e
+      raise ConfigError(f"--tolerance {entry!r}: ABS and REL must be numbers") from e
     if min(tol) < 0 or not all(math.isfinite(t) for t in tol):
-      raise ValueError(f"--tolerance {entry!r}: allowed ABS, REL finite numbers >= 0")
+      raise ConfigError(f"--tolerance {entry!r}: allowed ABS, REL finite numbers >= 0")
     out[key] = tol
   return out
 
@@ -670,7 +671,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
   from pvp_jax.policy import PolicyError  # noqa: PLC0415
-  from pvp_jax.sweep import error_text, parse_assignment, parse_value  # noqa: PLC0415
+  from pvp_jax.sweep import parse_assignment, parse_value  # noqa: PLC0415
+  from pvp_jax.train import exit_with_usage_error  # noqa: PLC0415
 
   parser = build_parser()
   args = parser.parse_args(argv)
@@ -684,16 +686,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  args.reference_ls_iterations)
     check_run_args(args.physics, args.num_envs, args.seconds)
     if not args.policy.is_file():
-      raise FileNotFoundError(f"--policy {args.policy}: no such file (a training run "
-                              "writes <workdir>/policy.msgpack)")
+      raise ConfigError(f"--policy {args.policy}: no such file (a training run writes "
+                        "<workdir>/policy.msgpack)")
     if args.physics != "mjx" and args.keep_randomization:
-      raise ValueError(f"--keep-randomization with --physics {args.physics}: the MuJoCo C "
-                       "reference runs the nominal model; allowed with --physics mjx only")
+      raise ConfigError(f"--keep-randomization with --physics {args.physics}: the MuJoCo C "
+                        "reference runs the nominal model; allowed with --physics mjx only")
     result = evaluate(args.policy, args.physics, args.num_envs, args.seconds, sets, reference,
                       args.keep_randomization, args.keep_noise, args.seed, tolerances,
                       record_trajectories=args.trajectories is not None)
-  except (ValueError, KeyError, TypeError, FileNotFoundError, PolicyError) as e:
-    parser.error(error_text(e))
+  except (ConfigError, PolicyError) as e:
+    exit_with_usage_error(parser.prog, e)
   trajectories = result.pop("trajectories", None)
   out = args.out or args.policy.parent / DEFAULT_OUT
   out.parent.mkdir(parents=True, exist_ok=True)

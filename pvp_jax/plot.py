@@ -14,7 +14,7 @@ import argparse
 import csv
 import pathlib
 import sys
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 import numpy as np
 
@@ -22,8 +22,11 @@ from pvp_jax.logger import METRICS_FILE, read_metrics
 
 X_KEY = "env_steps"
 DEFAULT_METRIC = "episode/return"
-KPI_PREFIX = "kpi/"
-REWARD_PREFIX = "reward/"
+# The trainer logs the env's metrics under "env/": its reward terms and KPIs.
+KPI_PREFIX = "env/kpi/"
+REWARD_PREFIX = "env/reward/"
+PROG = "python -m pvp_jax.plot"
+USAGE_ERROR_EXIT_CODE = 2  # as pvp_jax.train's (not imported: it would load JAX)
 
 
 def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
@@ -103,7 +106,7 @@ def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) ->
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m pvp_jax.plot", description=__doc__,
+  parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("sweep_dir", type=pathlib.Path)
   parser.add_argument("--metric", default=DEFAULT_METRIC)
@@ -115,15 +118,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="output folder (default: SWEEP_DIR/plots)")
   args = parser.parse_args(argv)
   if not args.sweep_dir.is_dir():
-    parser.error(f"sweep_dir {args.sweep_dir} is not a folder")
+    _usage_error(f"sweep_dir {args.sweep_dir} is not a folder")
+  try:
+    runs = {name: read_metrics(path) for name, path in find_runs(args.sweep_dir).items()}
+  except FileNotFoundError as e:
+    _usage_error(str(e))
+  lacking = [name for name, records in runs.items()
+             if not any(args.metric in r for r in records)]
+  if lacking:
+    shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))
+    _usage_error(f"--metric {args.metric!r} is not in the metrics of the runs {lacking}; "
+                 f"allowed: one of {sorted(shared)}")
   out = args.out or args.sweep_dir / "plots"
   out.mkdir(parents=True, exist_ok=True)
-  runs = {name: read_metrics(path) for name, path in find_runs(args.sweep_dir).items()}
 
   metrics = [args.metric]
   if args.terms:
     keys = sorted({k for records in runs.values() for r in records for k in r})
-    metrics += [k for k in keys if k.startswith((REWARD_PREFIX, KPI_PREFIX))]
+    metrics += [k for k in keys
+                if k.startswith((REWARD_PREFIX, KPI_PREFIX)) and k != args.metric]
   for metric in metrics:
     plot_metric(runs, metric, out / (metric.replace("/", "_") + ".png"))
 
@@ -156,6 +169,12 @@ def main(argv: Sequence[str] | None = None) -> int:
   print("\n".join(lines))
   print(f"plots and summary written to {out}")
   return 0
+
+
+def _usage_error(message: str) -> NoReturn:
+  """Ends the CLI on a user input error: one line on stderr, no traceback."""
+  print(f"{PROG}: error: {message}", file=sys.stderr)
+  sys.exit(USAGE_ERROR_EXIT_CODE)
 
 
 if __name__ == "__main__":

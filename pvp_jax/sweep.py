@@ -26,6 +26,9 @@ import time
 from typing import Any, Sequence
 
 from pvp_jax import train
+from pvp_jax.config import ConfigError
+
+PROG = "python -m pvp_jax.sweep"
 
 
 def parse_value(text: str) -> Any:
@@ -39,13 +42,8 @@ def parse_value(text: str) -> Any:
 def parse_assignment(text: str, flag: str) -> tuple[str, str]:
   key, sep, values = text.partition("=")
   if not sep or not key or not values:
-    raise ValueError(f"{flag} {text!r}: expected KEY=VALUE[,VALUE...], e.g. srl.coef=0.1,0.5")
+    raise ConfigError(f"{flag} {text!r}: expected KEY=VALUE[,VALUE...], e.g. srl.coef=0.1,0.5")
   return key.strip(), values
-
-
-def error_text(error: Exception) -> str:
-  """The message of a config error without KeyError's repr quotes, for parser.error."""
-  return error.args[0] if error.args and isinstance(error.args[0], str) else str(error)
 
 
 def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
@@ -54,7 +52,7 @@ def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
   for entry in grid:
     key, values = parse_assignment(entry, "--grid")
     if any(key == k for k, _ in axes):
-      raise ValueError(f"--grid key {key!r} given twice")
+      raise ConfigError(f"--grid key {key!r} given twice")
     axes.append((key, [parse_value(v) for v in values.split(",")]))
   return [dict(zip([k for k, _ in axes], combo))
           for combo in itertools.product(*[v for _, v in axes])]
@@ -70,8 +68,29 @@ def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
   return [f"--config={config_path}"] + [f"--config.{k}={v}" for k, v in overrides.items()]
 
 
+def _checked_points(args: argparse.Namespace):
+  """(points, their resolved configs, the overrides shared by every point); every point's
+  config is loaded before anything runs, so a typo fails in seconds."""
+  if args.seeds < 1:
+    raise ConfigError(f"--seeds got {args.seeds}; allowed: an integer >= 1")
+  if args.jobs < 1:
+    raise ConfigError(f"--jobs got {args.jobs}; allowed: an integer >= 1")
+  points = grid_points(args.grid)
+  common = {k: parse_value(v) for k, v in (parse_assignment(s, "--set") for s in args.set)}
+  common["num_seeds"] = args.seeds
+  configs = []
+  for point in points:
+    try:
+      configs.append(train.load_config(args.config, {**common, **point}))
+    except ConfigError as e:
+      if not point:
+        raise
+      raise ConfigError(f"point {point_name(point)}: {e}") from e
+  return points, configs, common
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m pvp_jax.sweep", description=__doc__,
+  parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--config", required=True, help="experiment config file")
   parser.add_argument("--workdir", required=True, type=pathlib.Path)
@@ -86,25 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                       "turns it off (default: $JAX_COMPILATION_CACHE_DIR, else "
                       f"{train.DEFAULT_COMPILATION_CACHE})")
   args = parser.parse_args(argv)
-  if args.seeds < 1:
-    parser.error(f"--seeds {args.seeds}: must be >= 1")
-  if args.jobs < 1:
-    parser.error(f"--jobs {args.jobs}: must be >= 1")
   try:
-    points = grid_points(args.grid)
-    common = dict(parse_assignment(s, "--set") for s in args.set)
-  except ValueError as e:
-    parser.error(str(e))
-  common = {k: parse_value(v) for k, v in common.items()}
-  common["num_seeds"] = args.seeds
-
-  # Load every point's config before anything runs, so a typo fails in seconds.
-  configs = []
-  for point in points:
-    try:
-      configs.append(train.load_config(args.config, {**common, **point}))
-    except (ValueError, KeyError, TypeError, FileNotFoundError) as e:
-      parser.error(f"point {point_name(point)}: {error_text(e)}" if point else error_text(e))
+    points, configs, common = _checked_points(args)
+  except ConfigError as e:
+    train.exit_with_usage_error(PROG, e)
 
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []

@@ -24,7 +24,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, NoReturn, Sequence
 
 import jax
 import ml_collections
@@ -32,7 +32,7 @@ import numpy as np
 
 import pvp_jax
 from pvp_jax import config as config_lib
-from pvp_jax.checkpoint import Checkpointer
+from pvp_jax.checkpoint import Checkpointer, CheckpointError
 from pvp_jax.logger import Progress, RunLogger, git_commit, to_scalars
 from pvp_jax.policy import POLICY_FILE, save_policy
 
@@ -43,18 +43,29 @@ DEFAULT_COMPILATION_CACHE = "~/.cache/pvp_jax/jax"
 RUN_INFO_FILE = "run_info.json"
 DONE_FILE = "DONE"
 STOPPED_EXIT_CODE = 128 + signal.SIGTERM  # the CLI's status when SIGTERM stopped a run
+USAGE_ERROR_EXIT_CODE = 2  # a CLI's status on a user input error, as argparse's
+PROG = "python -m pvp_jax.train"
+
+
+def exit_with_usage_error(prog: str, error: BaseException | str) -> NoReturn:
+  """Ends a CLI on a user input error: its message as one line on stderr, status
+  USAGE_ERROR_EXIT_CODE. The message names the key or file, the value and what is
+  allowed, which a traceback would bury; other exceptions are bugs and keep theirs."""
+  line = " ".join(part.strip() for part in str(error).splitlines() if part.strip())
+  print(f"{prog}: error: {line}", file=sys.stderr, flush=True)
+  sys.exit(USAGE_ERROR_EXIT_CODE)
 
 
 def load_config_file(path: str | pathlib.Path) -> ml_collections.ConfigDict:
   """`get_config()` of an experiment file (the same files config_flags reads)."""
   path = pathlib.Path(path)
   if not path.is_file():
-    raise FileNotFoundError(f"config file {path} does not exist")
+    raise config_lib.ConfigError(f"config file {path} does not exist")
   spec = importlib.util.spec_from_file_location(f"pvp_experiment_{path.stem}", path)
   module = importlib.util.module_from_spec(spec)
   spec.loader.exec_module(module)
   if not hasattr(module, "get_config"):
-    raise AttributeError(f"config file {path} defines no get_config()")
+    raise config_lib.ConfigError(f"config file {path} defines no get_config()")
   return module.get_config()
 
 
@@ -66,12 +77,14 @@ def _parent_and_leaf(config: ml_collections.ConfigDict,
   parts = key.split(".")
   for i, part in enumerate(parts[:-1]):
     if part not in node or not isinstance(node[part], ml_collections.ConfigDict):
-      raise KeyError(f"unknown config key {'.'.join(parts[:i + 1])!r} (in {key!r}); "
-                     f"allowed here: {sorted(node.keys())}")
+      raise config_lib.ConfigError(
+          f"unknown config key {'.'.join(parts[:i + 1])!r} (in {key!r}); "
+          f"allowed here: {sorted(node.keys())}")
     node = node[part]
   leaf = parts[-1]
   if leaf not in node:
-    raise KeyError(f"unknown config key {key!r}; allowed here: {sorted(node.keys())}")
+    raise config_lib.ConfigError(f"unknown config key {key!r}; allowed here: "
+                                 f"{sorted(node.keys())}")
   return node, leaf
 
 
@@ -83,7 +96,7 @@ def set_dotted(config: ml_collections.ConfigDict, key: str, value: Any) -> None:
   try:
     node[leaf] = value
   except TypeError as e:
-    raise TypeError(f"config key {key!r} got {value!r}: {e}") from e
+    raise config_lib.ConfigError(f"config key {key!r} got {value!r}: {e}") from e
 
 
 def load_config(path: str | pathlib.Path,
@@ -107,7 +120,8 @@ def is_finished(workdir: str | pathlib.Path) -> bool:
 def saved_config(workdir: str | pathlib.Path) -> ml_collections.ConfigDict:
   path = pathlib.Path(workdir) / CONFIG_FILE
   if not path.exists():
-    raise FileNotFoundError(f"--resume {workdir}: no {CONFIG_FILE} there; is it a run folder?")
+    raise config_lib.ConfigError(f"--resume {workdir}: no {CONFIG_FILE} there; is it a run "
+                                 "folder?")
   return config_lib.from_json(path.read_text())
 
 
@@ -270,11 +284,19 @@ def use_compilation_cache(path: str | None) -> None:
 
 
 def main(argv: Sequence[str]) -> None:
-  from absl import app, flags, logging  # noqa: PLC0415
+  from absl import flags, logging  # noqa: PLC0415
 
   del argv
   logging.set_verbosity(logging.WARNING)  # orbax logs every save at INFO
   flags_ = flags.FLAGS
+  try:
+    _train(flags_)
+  except (config_lib.ConfigError, CheckpointError) as error:
+    exit_with_usage_error(PROG, error)
+
+
+def _train(flags_) -> None:
+  """The run the parsed flags ask for; ends with STOPPED_EXIT_CODE if SIGTERM stopped it."""
   config = flags_.config
   use_compilation_cache(flags_.compilation_cache)
   if flags_.resume:
@@ -286,13 +308,13 @@ def main(argv: Sequence[str]) -> None:
     _exit_if_stopped(workdir)
     return
   if config is None:
-    raise app.UsageError("--config is required (e.g. --config experiments/velocity.py), "
-                         "or --resume WORKDIR")
+    raise config_lib.ConfigError("--config is required (e.g. --config "
+                                 "experiments/velocity.py), or --resume WORKDIR")
   workdir = flags_.workdir or f"runs/{config.env.name}_{config.srl.method}_{int(time.time())}"
   config = config_lib.resolve(config)
   if has_checkpoint(workdir):
-    raise app.UsageError(f"workdir {workdir} already holds checkpoints; continue it with "
-                         f"--resume {workdir} or choose another --workdir")
+    raise config_lib.ConfigError(f"--workdir {workdir} already holds checkpoints; continue "
+                                 f"it with --resume {workdir} or choose another --workdir")
   run(config, workdir, progress=not flags_.no_progress)
   _exit_if_stopped(workdir)
 
@@ -330,23 +352,41 @@ def _config_arguments(argv: Sequence[str]) -> tuple[str | None, list[str]]:
   return path, keys
 
 
+def _config_file(path: str) -> pathlib.Path | None:
+  """The experiment file a `--config` value names (config_flags also takes
+  'file.py:argument'); None when there is no such file."""
+  return next((pathlib.Path(p) for p in (path, path.split(":", 1)[0])
+               if pathlib.Path(p).is_file()), None)
+
+
 def _parse_flags(argv: list[str]) -> list[str]:
-  """absl's flag parsing, except that an override of a key the config lacks fails with a
-  one-line message naming the key (ml_collections raises a bare AttributeError or
-  KeyError with a traceback)."""
-  from absl import app  # noqa: PLC0415
+  """absl's flag parsing, except that a flag error ends the CLI as every user input error
+  does (`exit_with_usage_error`: one line, no usage text), an override of a key the
+  config lacks names the key and the keys allowed there (ml_collections raises a bare
+  AttributeError or KeyError), a missing experiment file is named before config_flags
+  fails on it, and a help request exits 0 (absl's help flags exit 1)."""
+  from absl import flags  # noqa: PLC0415
+  path, keys = _config_arguments(argv)
+  config_file = None if path is None else _config_file(path)
+  if path is not None and config_file is None:
+    exit_with_usage_error(PROG, f"--config {path}: config file does not exist")
   try:
-    return app.parse_flags_with_usage(argv)
+    return flags.FLAGS(argv)
+  except SystemExit as stop:  # only absl's help flags exit while flags are parsed
+    if stop.code == 1:
+      sys.exit(0)
+    raise
+  except flags.Error as error:
+    exit_with_usage_error(PROG, error)
   except (AttributeError, KeyError):
-    path, keys = _config_arguments(argv)
-    if path is None or not pathlib.Path(path).is_file():
+    if config_file is None:
       raise
-    config = load_config_file(path)
+    config = load_config_file(config_file)
     for key in keys:
       try:
         _parent_and_leaf(config, key)
-      except KeyError as error:
-        sys.exit(f"FATAL Flags parsing error: --config.{key}: {error.args[0]}")
+      except config_lib.ConfigError as error:
+        exit_with_usage_error(PROG, f"--config.{key}: {error}")
     raise
 
 

@@ -54,7 +54,8 @@ def test_bad_flags_fail_before_compiling(flags, message, tmp_path, capsys):
     bench.main(BASE + ["--methods", "none"] + flags + ["--out", str(out)])
   assert exit_info.value.code == 2
   captured = capsys.readouterr()
-  assert message in captured.err and "Traceback" not in captured.err
+  assert captured.err.splitlines() == [captured.err.strip()]   # the message alone
+  assert captured.err.startswith("python -m pvp_jax.bench: error: ") and message in captured.err
   assert captured.out == "" and not out.exists()   # no row ran
 
 

@@ -1,5 +1,6 @@
 """The training CLI, config validation, checkpoint resume, sweeps and plots (CPU)."""
 
+import csv
 import glob
 import json
 import os
@@ -39,7 +40,7 @@ def _records(workdir):
 
 
 def test_config_errors_name_key_value_and_allowed():
-  with pytest.raises(KeyError, match="srl.cof"):
+  with pytest.raises(config_lib.ConfigError, match="unknown config key 'srl.cof'"):
     train.load_config(POINTMASS, {"srl.cof": 0.1})
   with pytest.raises(config_lib.ConfigError, match="'srl.data_proportion' got 1.5.*allowed"):
     train.load_config(POINTMASS, {"srl.data_proportion": 1.5})
@@ -47,10 +48,12 @@ def test_config_errors_name_key_value_and_allowed():
     train.load_config(POINTMASS, {"srl.method": "byol"})
   with pytest.raises(config_lib.ConfigError, match="'checkpoint.every' got 3.*multiple"):
     train.load_config(POINTMASS, {"log.every": 2, "checkpoint.every": 3})
-  with pytest.raises(TypeError, match="'num_envs' got 'many'"):
+  with pytest.raises(config_lib.ConfigError, match="'num_envs' got 'many'"):
     train.load_config(POINTMASS, {"num_envs": "many"})
-  with pytest.raises(KeyError, match="unknown config key .env.overrides.bogus."):
+  with pytest.raises(config_lib.ConfigError, match="unknown config key .env.overrides.bogus."):
     train.load_config(POINTMASS, {"env.overrides.bogus": 1})
+  with pytest.raises(config_lib.ConfigError, match="config file .*nothere.py does not exist"):
+    train.load_config(ROOT / "experiments" / "nothere.py")
 
 
 def test_method_defaults_smoke_and_cpu_fallback():
@@ -153,7 +156,7 @@ def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   assert train.is_finished(tmp_path)
 
 
-def test_cli_overrides_and_errors(tmp_path):
+def test_cli_overrides_and_errors(tmp_path, capsys):
   cmd = [sys.executable, "-m", "pvp_jax.train", f"--config={POINTMASS}",
          f"--workdir={tmp_path / 'cli'}", "--no_progress", "--config.num_iterations=2",
          "--config.log.every=1", "--config.checkpoint.every=1", "--config.num_envs=8",
@@ -165,14 +168,52 @@ def test_cli_overrides_and_errors(tmp_path):
   saved = json.loads((tmp_path / "cli" / "config.json").read_text())
   assert saved["srl"]["method"] == "simsiam" and saved["srl"]["coef"] == 0.5
   assert len(read_metrics(tmp_path / "cli")) == 2
-  bad = subprocess.run(cmd[:-1] + ["--config.srl.interval=0"], capture_output=True,
-                       text=True, timeout=600)
-  assert bad.returncode != 0 and "'srl.interval' got 0" in bad.stderr
-  typo = subprocess.run(cmd[:-1] + ["--config.srl.intervall=2"], capture_output=True,
-                        text=True, timeout=600)
-  assert typo.returncode == 1 and "Traceback" not in typo.stderr, typo.stderr[-3000:]
-  assert "unknown config key 'srl.intervall'; allowed here: [" in typo.stderr
-  assert "'interval'" in typo.stderr
+  # The run's metrics.jsonl, plotted per reward term and KPI (the env's metrics, "env/").
+  plot.main([str(tmp_path / "cli"), "--terms", "--metric", "env/reward/tracking"])
+  plots = tmp_path / "cli" / "plots"
+  for term in ("env_reward_tracking", "env_reward_action", "env_kpi_vel_error"):
+    assert (plots / f"{term}.png").stat().st_size > 1000, term
+  with open(plots / "summary.csv") as f:
+    (row,) = csv.DictReader(f)
+  assert np.isfinite(float(row["env/kpi/vel_error"])) and np.isfinite(float(row["auc"]))
+  capsys.readouterr()
+  with pytest.raises(SystemExit) as exit_info:
+    plot.main([str(tmp_path / "cli"), "--metric", "env/reward/trackin"])
+  err = capsys.readouterr().err
+  assert exit_info.value.code == 2 and err.splitlines() == [err.strip()]
+  assert "--metric 'env/reward/trackin' is not in the metrics of the runs ['cli']" in err
+  assert "'env/reward/tracking'" in err
+
+  # A user input error ends the CLI with its one-line message and status 2.
+  for override, message in [
+      ("--config.srl.interval=0", "config key 'srl.interval' got 0; allowed: an integer"),
+      ("--config.srl.method=pvq", "config key 'srl.method' got 'pvq'; allowed: one of ["),
+      ("--config.srl.intervall=2", "--config.srl.intervall: unknown config key "
+                                   "'srl.intervall'; allowed here: ['augment', 'coef', "),
+      ("--config.num_envs=many", "flag --config.num_envs=many: "),
+  ]:
+    bad = subprocess.run(cmd[:-1] + [override], capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2, bad.stderr[-3000:]
+    assert bad.stderr.splitlines() == [bad.stderr.strip()], bad.stderr[-3000:]
+    assert bad.stderr.startswith(f"python -m pvp_jax.train: error: {message}"), bad.stderr
+
+
+def test_cli_help_succeeds_and_usage_errors_exit_2(tmp_path):
+  """--help prints the flags and exits 0 (absl's help flags exit 1); a missing config
+  file, a folder that is not a run and a missing --config are one-line errors."""
+  cli = [sys.executable, "-m", "pvp_jax.train", "--compilation_cache="]
+  out = subprocess.run(cli + ["--help"], capture_output=True, text=True, timeout=600)
+  assert out.returncode == 0, out.stderr[-3000:]
+  assert "--config" in out.stdout and "--resume" in out.stdout
+  for args, message in [
+      ([f"--config={tmp_path / 'nothere.py'}"], "config file does not exist"),
+      ([f"--resume={tmp_path}"], f"--resume {tmp_path}: no config.json there"),
+      ([], "--config is required"),
+  ]:
+    bad = subprocess.run(cli + args, capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2, bad.stderr[-3000:]
+    assert bad.stderr.splitlines() == [bad.stderr.strip()], bad.stderr[-3000:]
+    assert message in bad.stderr
 
 
 def _sigterm_once_logged(cmd, metrics: list[pathlib.Path], lines: int,
@@ -259,6 +300,7 @@ def test_sweep_bad_point_fails_before_any_run(tmp_path, capsys):
   err = capsys.readouterr().err
   assert ("point srl.coef=0.1__ppo.learnig_rate=0.001: unknown config key "
           "'ppo.learnig_rate'; allowed here: [") in err and "'learning_rate'" in err
+  assert err.splitlines() == [err.strip()]   # the message alone: no usage, no traceback
   assert not (tmp_path / "sweep").exists()
 
 

@@ -125,7 +125,11 @@ def _cli_error(capsys, argv) -> str:
 def test_cli_rejects_bad_flags(pointmass_policy, capsys, flags, message):
   _, _, path = pointmass_policy
   err = _cli_error(capsys, ["--policy", str(path), "--physics", "mjx", *flags])
-  assert re.search(message, err), err
+  *usage, line = err.strip().splitlines()
+  assert re.search(message, line), err
+  # the message alone, but after argparse's usage where argparse itself refuses a flag
+  assert not usage or usage[0].startswith("usage:"), err
+  assert bool(usage) == ("invalid choice" in message), err
 
 
 def test_cli_missing_policy_and_happy_path_in_a_subprocess(pointmass_policy, tmp_path):
@@ -135,6 +139,7 @@ def test_cli_missing_policy_and_happy_path_in_a_subprocess(pointmass_policy, tmp
   bad = subprocess.run(cmd + ["--policy", str(tmp_path / "none.msgpack")], capture_output=True,
                        text=True, timeout=300)
   assert bad.returncode == 2 and "none.msgpack: no such file" in bad.stderr
+  assert bad.stderr.splitlines() == [bad.stderr.strip()], bad.stderr[-3000:]
   out = tmp_path / "kpis.json"
   ok = subprocess.run(cmd + ["--policy", str(path), "--out", str(out)], capture_output=True,
                       text=True, timeout=300)
