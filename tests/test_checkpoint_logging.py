@@ -53,7 +53,7 @@ def _write_run(path, seeds, slope, iterations=10):
   for it in range(iterations):
     for seed in range(seeds):
       logger.log(it, {"env_steps": 100.0 * (it + 1), "episode/return": slope * it + seed,
-                      "kpi/lin_vel_error": 1.0 / (it + 1), "reward/alive": 0.1}, seed=seed)
+                      "env/kpi/lin_vel_error": 1.0 / (it + 1), "env/reward/alive": 0.1}, seed=seed)
   logger.close()
 
 
@@ -84,7 +84,7 @@ def test_plot_curves_and_summary(tmp_path):
   assert s["auc"] == pytest.approx(5.0)  # the seed mean is linear from 0.5 to 9.5
   assert plot.main([str(tmp_path), "--terms", "--threshold", "5"]) == 0
   assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
-  assert (tmp_path / "plots" / "kpi_lin_vel_error.png").exists()
+  assert (tmp_path / "plots" / "env_kpi_lin_vel_error.png").exists()
   rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
   assert rows[0].startswith("run,") and len(rows) == 3
   # A run stopped at half the steps: every run is summarised over its 500 env steps.
