@@ -32,10 +32,9 @@ import numpy as np  # noqa: E402
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
 
+from envs.motions.render import PoseRenderer, render_pose  # noqa: E402
+
 ROBOTS = ("oli", "g1")
-# Geom groups drawn: 0-3 hold every geom of both models (primitives, collision shapes,
-# visual meshes); with meshes, the robot's other geoms are made transparent instead.
-GEOM_GROUPS = (0, 1, 2, 3)
 
 
 def parse_mesh_dirs(items: list[str]) -> dict[str, pathlib.Path]:
@@ -60,34 +59,6 @@ def render_stand(model: mujoco.MjModel, keyframe: str, root_body: str, width: in
   return render_pose(model, data.qpos, root_body, width, height, meshes_only)
 
 
-def render_pose(model: mujoco.MjModel, qpos: np.ndarray, root_body: str, width: int,
-                height: int, meshes_only: bool = False) -> np.ndarray:
-  """RGB image of the model at `qpos`, camera on the root body."""
-  data = mujoco.MjData(model)
-  data.qpos[:] = qpos
-  mujoco.mj_forward(model, data)
-  model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-  model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-  camera = mujoco.MjvCamera()
-  camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-  root = data.xpos[model.body(root_body).id]
-  # The pelvis stands at about half the robot's height: frame the whole body around it.
-  camera.lookat[:] = (root[0], root[1], 0.85 * root[2])
-  camera.distance = 2.9 * root[2]
-  camera.azimuth = 150.0
-  camera.elevation = -12.0
-  if meshes_only:
-    primitives = (model.geom_type != mujoco.mjtGeom.mjGEOM_MESH) & (model.geom_bodyid != 0)
-    model.geom_rgba[primitives, 3] = 0.0
-  option = mujoco.MjvOption()
-  option.geomgroup[:] = 0
-  for g in GEOM_GROUPS:
-    option.geomgroup[g] = 1
-  with mujoco.Renderer(model, height=height, width=width) as renderer:
-    renderer.update_scene(data, camera=camera, scene_option=option)
-    return renderer.render()
-
-
 def trajectory_qpos(path: pathlib.Path, env: int, side: str, nq: int) -> np.ndarray:
   """[T, nq] qpos of one env from an evaluator trajectory file, checked against the model."""
   with np.load(path) as data:
@@ -105,8 +76,9 @@ def trajectory_qpos(path: pathlib.Path, env: int, side: str, nq: int) -> np.ndar
 
 def render_filmstrip(model: mujoco.MjModel, qpos: np.ndarray, root_body: str, every: int,
                      width: int, height: int) -> np.ndarray:
-  """Frames of `qpos` every `every` steps, side by side."""
-  frames = [render_pose(model, q, root_body, width, height) for q in qpos[::every]]
+  """Frames of `qpos` every `every` steps, side by side, the camera on the root body."""
+  with PoseRenderer(model, width, height) as renderer:
+    frames = [renderer.draw_on_root(q, root_body) for q in qpos[::every]]
   return np.concatenate(frames, axis=1)
 
 
