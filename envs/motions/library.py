@@ -153,7 +153,7 @@ def make_clip(recipe: Recipe, kin: RobotKinematics, sources: Sources,
       piece = retime(piece, part.speed, kin)
     pieces.append(piece)
   fit_keys = ("keypoint_error_mm", "keypoint_error_max_mm", "orientation_error_deg",
-              "foot_sliding_mps")
+              "foot_sliding_before_mps", "foot_sliding_mps")
   fits = [cache[p.source].meta for p in recipe.parts]
   meta = {"name": recipe.name, "kind": recipe.kind, "note": recipe.note,
           "loop": len(recipe.parts) == 1 and fits[0]["loop"],
@@ -216,7 +216,8 @@ def library_readme(robot: str, clips: list[MotionClip], kin: RobotKinematics) ->
   rate = round(1.0 / kin.control_dt)
   rows = [f"| `{c.name}` | {c.meta['kind']} | {c.duration:.1f} | "
           f"{c.meta['keypoint_error_mm']:.0f} / {c.meta['keypoint_error_max_mm']:.0f} | "
-          f"{c.meta['orientation_error_deg']:.1f} | {c.meta['foot_sliding_mps'] * 100:.1f} | "
+          f"{c.meta['orientation_error_deg']:.1f} | {c.meta['foot_sliding_before_mps'] * 100:.1f} "
+          f"-> {c.meta['foot_sliding_mps'] * 100:.1f} | "
           f"{c.meta['velocity_ratio']:.2f} | {c.meta['source']} | {c.meta['note']} |"
           for c in clips]
   left_out = [f"- `{k}`: {v}." for k, v in LEFT_OUT.items()]
@@ -234,7 +235,8 @@ def library_readme(robot: str, clips: list[MotionClip], kin: RobotKinematics) ->
       "Keypoint error: mean / max distance between the robot's keypoints and the human's",
       "keypoints redrawn in the robot's proportions. Orientation: mean error of the",
       "pelvis, torso, head and feet. Sliding: mean planar speed of the standing feet",
-      "(cm/s). Speed: the clip's peak joint speed over the joint's velocity limit, worst",
+      "(cm/s) before and after they are planted. Speed: the clip's peak joint speed",
+      "over the joint's velocity limit, worst",
       "joint (above 1, the robot cannot follow it exactly).",
       "",
       "| clip | kind | s | keypoint error (mm) | orientation (deg) | sliding (cm/s) "

@@ -48,6 +48,7 @@ def sample_states(times: np.ndarray, states: States, new_times: np.ndarray) -> S
   times = np.asarray(times, np.float64)
   if times.shape != (len(states),) or np.any(np.diff(times) <= 0):
     raise MotionError("sample_states: times must increase strictly, one per frame")
+  new_times = np.clip(new_times, times[0], times[-1])   # rounding past the ends
   lerp = lambda x: np.stack([np.interp(new_times, times, col) for col in x.T], axis=1)
   root_quat = quats(Slerp(times, rotations(states.root_quat))(new_times))
   return States(lerp(states.root_pos), root_quat, lerp(states.joint_pos))
