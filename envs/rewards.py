@@ -1,4 +1,4 @@
-"""Reward terms of the velocity-tracking tasks (the paper's velocity reward table).
+"""Reward terms of the humanoid tasks (the paper's velocity and mimic reward tables).
 
 Each term is a small pure function of explicit arrays that returns the UNWEIGHTED value;
 the task multiplies it by its weight (and by ctrl_dt, envs/humanoid.py `_weigh`)
@@ -130,3 +130,33 @@ def feet_phase(feet_lift: jp.ndarray, feet_gait_phase: jp.ndarray, height: float
   term 1.0)."""
   err = jp.sum(jp.square(feet_lift - swing_height(feet_gait_phase, height)))
   return jp.where(commanded, jp.exp(-err / (2.0 * sigma**2)), 0.0)
+
+
+# ---------------------------------------------------------------- motion imitation
+
+def joint_pos_tracking(qpos: jp.ndarray, ref_qpos: jp.ndarray, sigma: float) -> jp.ndarray:
+  """exp(-||q - q_ref||^2 / (2 sigma^2))."""
+  return jp.exp(-jp.sum(jp.square(qpos - ref_qpos)) / (2.0 * sigma**2))
+
+
+def feet_distance_tracking(distance: jp.ndarray, ref_distance: jp.ndarray,
+                           sigma: float) -> jp.ndarray:
+  """exp(-|d - d_ref|^2 / sigma), d the distance between the feet (the table's form:
+  sigma in m^2)."""
+  return jp.exp(-jp.square(distance - ref_distance) / sigma)
+
+
+def waist_tracking(waist_qpos: jp.ndarray, ref_waist_qpos: jp.ndarray) -> jp.ndarray:
+  """exp(-sum_i |delta_i - delta_i^ref|) over the waist's roll and pitch joints."""
+  return jp.exp(-jp.sum(jp.abs(waist_qpos - ref_waist_qpos)))
+
+
+def action_rate(action: jp.ndarray, last_action: jp.ndarray) -> jp.ndarray:
+  """||a_t - a_{t-1}||^2."""
+  return jp.sum(jp.square(action - last_action))
+
+
+def joint_torque_limits(torque: jp.ndarray, soft_limit: jp.ndarray) -> jp.ndarray:
+  """sum_j max(|tau_j| - soft limit_j, 0): the table's "sum_j tau_j" read as the excess
+  over the (soft) torque limits, as the velocity limits are."""
+  return jp.sum(jp.clip(jp.abs(torque) - soft_limit, 0.0, None))

@@ -9,11 +9,11 @@ Why: a physics speed lever (dt 0.005 instead of 0.002, fewer solver iterations, 
 only kept if the same trained policy behaves the same in a 1 kHz MuJoCo reference. Both
 physics run the same env logic (observations, rewards, commands, terminations, Brax
 episode + auto-reset wrappers) from the same reset keys, so the commands are identical;
-only `VelocityEnv.simulate`, the physics of one control step, differs:
+only the env's `simulate`, the physics of one control step, differs:
 
 - mjx: the env as built from the policy's config plus `--set` (its own sim_dt, solver;
   for a pure-JAX task such as PointMass-Velocity, its own dynamics).
-- reference: `ReferenceVelocityEnv`, whose `simulate` hands the batch to MuJoCo C through
+- reference: the task with `ReferencePhysicsEnv`'s `simulate`, which hands the batch to MuJoCo C through
   `jax.pure_callback` (`mujoco.rollout`, multithreaded), on the task's nominal model (its
   default `physics` section: all contact pairs, the default cone; `--set` physics levers
   apply to the MJX side only) with timestep `--reference-dt` and MuJoCo's default solver
@@ -33,6 +33,12 @@ KPIs, per physics (means over all envs and control steps unless said otherwise):
                                 for a policy that stands; next to command_speed (the
                                 mean |cmd_xy|, the same on both sides, reported only)
                                 for one that follows its commands
+  success_rate           -      mimic: episodes that reach their clip's end / episodes
+                                that ended (clip ends and terminations)
+  joint_pos_error        rad    mimic: mean |q - q_ref| (kpi/joint_pos_error)
+  keypoint_error_mm      mm     mimic: mean keypoint distance from the reference, world
+                                frame (kpi/keypoint_error); _local_mm: relative to the pelvis
+  feet_distance_error_mm mm     mimic: |d - d_ref| of the distance between the feet
   falls_per_env_minute   1/min  falls (termination/fall; for envs without it,
                                 terminations that are not time-outs) / (envs x minutes)
   mean_episode_length_s  s      steps / episodes, counting every episode that ended in
@@ -74,6 +80,7 @@ import numpy as np
 from mujoco import mjx
 from mujoco import rollout as mj_rollout
 
+from envs.humanoid import HumanoidEnv
 from envs.velocity import VelocityEnv
 from pvp_jax.config import ConfigError
 
@@ -83,6 +90,11 @@ DEFAULT_TOLERANCES = {
     "lin_vel_error": (0.05, 0.15),
     "ang_vel_error": (0.05, 0.15),
     "base_speed": (0.05, 0.15),
+    "success_rate": (0.1, 0.15),
+    "joint_pos_error": (0.02, 0.15),
+    "keypoint_error_mm": (10.0, 0.15),
+    "keypoint_error_local_mm": (10.0, 0.15),
+    "feet_distance_error_mm": (10.0, 0.15),
     "falls_per_env_minute": (0.5, 0.25),
     "mean_episode_length_s": (1.0, 0.15),
     "mean_reward_per_step": (1e-3, 0.15),
@@ -90,6 +102,8 @@ DEFAULT_TOLERANCES = {
     "nonfinite_steps": (0.0, 0.0),
 }
 KPI_UNITS = {"lin_vel_error": "m/s", "ang_vel_error": "rad/s", "base_speed": "m/s",
+             "success_rate": "", "joint_pos_error": "rad", "keypoint_error_mm": "mm",
+             "keypoint_error_local_mm": "mm", "feet_distance_error_mm": "mm",
              "falls_per_env_minute": "1/min",
              "mean_episode_length_s": "s", "mean_reward_per_step": "", "mean_abs_torque": "N m",
              "nonfinite_steps": "count"}
@@ -176,8 +190,9 @@ class ReferenceStepper:
     return tuple(p.astype(np.float32).reshape(s) for p, s in zip(parts, shapes))
 
 
-class ReferenceVelocityEnv(VelocityEnv):
-  """The velocity task with the physics of each control step run by MuJoCo C.
+class ReferencePhysicsEnv:
+  """A humanoid task (a HumanoidEnv subclass comes after it in the bases; see
+  `reference_env_class`) with the physics of each control step run by MuJoCo C.
 
   `simulate` sends (qpos, qvel, act, time, ctrl, warmstart) of the whole batch to
   `ReferenceStepper` through one `jax.pure_callback` (vmap_method 'broadcast_all'), sets
@@ -212,6 +227,19 @@ class ReferenceVelocityEnv(VelocityEnv):
     data = data.replace(qpos=qpos[0], qvel=qvel[0], act=act[0], time=time_[0])
     data = mjx.forward(self.sys, data)
     return data.replace(qacc_warmstart=data.qacc)
+
+
+@functools.lru_cache(maxsize=None)
+def reference_env_class(task_class: type) -> type:
+  """`task_class` (a HumanoidEnv task) with the MuJoCo C reference physics."""
+  if not issubclass(task_class, HumanoidEnv):
+    raise ConfigError(f"reference physics: {task_class.__name__} is not a humanoid task "
+                      "(envs/humanoid.py); allowed for it: --physics mjx")
+  return type(f"Reference{task_class.__name__}", (ReferencePhysicsEnv, task_class),
+              {"__module__": __name__})
+
+
+ReferenceVelocityEnv = reference_env_class(VelocityEnv)
 
 
 def nominal_physics(eval_cfg: ml_collections.ConfigDict,
@@ -344,6 +372,8 @@ def rollout(wrapped_env, act, num_steps: int, state, record_trajectories: bool =
     force = getattr(nxt.pipeline_state, "actuator_force", None)
     if force is not None:
       rec["abs_torque"] = jnp.abs(force).mean(axis=-1)
+    if "clip" in nxt.info:   # motion imitation: the clip each env plays
+      rec["clip"] = nxt.info["clip"]
     if record_trajectories:
       rec.update({k: getattr(nxt.pipeline_state, k) for k in TRAJECTORY_FIELDS})
     return nxt, rec
@@ -372,18 +402,48 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
   if "abs_torque" in records:
     alive = ~done
     torque = float((np.asarray(records["abs_torque"]) * alive).sum() / max(alive.sum(), 1))
+  mm = lambda key: None if key not in metrics else 1e3 * float(metrics[key].mean())  # noqa: E731
+  success = None
+  if "kpi/clip_completed" in metrics:
+    completed = float(metrics["kpi/clip_completed"].sum())
+    ended = completed + float(falls.sum())
+    success = completed / ended if ended > 0 else None
   return {
       "lin_vel_error": mean("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
                             else "kpi/vel_error"),  # PointMass's name of the same error
       "ang_vel_error": mean("kpi/ang_vel_error"),
       "base_speed": mean("kpi/base_speed"),
       "command_speed": mean("kpi/command_speed"),  # the same on both sides: not compared
+      "success_rate": success,
+      "joint_pos_error": mean("kpi/joint_pos_error"),
+      "keypoint_error_mm": mm("kpi/keypoint_error"),
+      "keypoint_error_local_mm": mm("kpi/keypoint_error_local"),
+      "feet_distance_error_mm": mm("kpi/feet_distance_error"),
       "falls_per_env_minute": float(falls.sum() / minutes),
       "mean_episode_length_s": float(num_envs * num_steps * ctrl_dt / episodes),
       "mean_reward_per_step": float(np.nanmean(reward)) if np.isfinite(reward).any() else None,
       "mean_abs_torque": torque,
       "nonfinite_steps": float(nonfinite.sum()),
   }
+
+
+def per_clip_kpis(records: dict, clip_names: Sequence[str], ctrl_dt: float
+                  ) -> dict[str, dict[str, float | None]]:
+  """`compute_kpis` over the steps of each clip (motion imitation), with the seconds
+  each clip was played."""
+  clips = np.asarray(records["clip"])
+  out = {}
+  for c, name in enumerate(clip_names):
+    steps = clips == c
+    if not steps.any():
+      out[name] = {"seconds": 0.0}
+      continue
+    picked = jax.tree.map(lambda x: np.asarray(x)[steps][:, None], records)
+    kpis = compute_kpis({k: v for k, v in picked.items() if k != "clip"}, ctrl_dt)
+    out[name] = {"seconds": float(steps.sum() * ctrl_dt),
+                 **{k: kpis[k] for k in ("success_rate", "keypoint_error_mm",
+                                         "keypoint_error_local_mm", "joint_pos_error")}}
+  return out
 
 
 KPI_RECORD_KEYS = ("reward", "done", "truncation", "metrics", "action_nonfinite",
@@ -471,11 +531,10 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
   env_cfg = eval_env_config(config, sets, keep_randomization, keep_noise)
   env = envs.make(config.env.name, config=env_cfg)
   kinds = ("mjx", "reference") if physics == "both" else (physics,)
-  if "reference" in kinds and not (isinstance(env, VelocityEnv) and hasattr(env, "simulate")
-                                   and hasattr(env, "mj_model")):
+  if "reference" in kinds and not isinstance(env, HumanoidEnv):
     raise ConfigError(f"--physics {physics}: the policy's env {config.env.name!r} has no "
-                      "MuJoCo physics to replace (needs a velocity task with simulate() and "
-                      "mj_model, envs/velocity.py); allowed for it: --physics mjx")
+                      "MuJoCo physics to replace (needs a humanoid task, envs/humanoid.py); "
+                      "allowed for it: --physics mjx")
   sizes = env.observation_size
   if int(np.prod(sizes["state"])) != int(payload["proprio_dim"]) or (
       int(env.action_size) != int(payload["action_dim"])):
@@ -491,9 +550,12 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     raise ConfigError(f"--seconds got {seconds}; allowed: at least one control step "
                       f"(ctrl_dt={ctrl_dt} s)")
   episode_length = episode_length_of(config, env, sets)
+  clip_lengths = getattr(env, "clip_lengths", None)
+  if clip_lengths and "env.episode_length" not in sets:
+    episode_length = max(episode_length, max(clip_lengths))   # every clip can end
   envs_by_kind = {"mjx": env}
   if "reference" in kinds:
-    envs_by_kind["reference"] = ReferenceVelocityEnv(
+    envs_by_kind["reference"] = reference_env_class(type(env))(
         nominal_physics(env.config, envs.default_config(config.env.name)), reference)
 
   keys = jax.random.split(jax.random.PRNGKey(seed), num_envs)
@@ -502,6 +564,10 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
   # command after them) are identical. Each kind resets with its own model: a structural
   # lever on the MJX side (floor pairs only) gives its mjx.Data other contact shapes.
   initial = {k: jax.jit(w.reset)(keys) for k, w in wrapped.items()}
+  if clip_lengths:   # motion imitation: env i plays clip i mod C from its first frame
+    assigned = jnp.arange(num_envs, dtype=jnp.int32) % len(clip_lengths)
+    for state in initial.values():
+      state.info["assigned_clip"] = assigned
   result: dict[str, Any] = {
       "policy": {"path": str(policy_path), "env_name": config.env.name,
                  "algorithm": policy.config.algorithm, "srl_method": policy.config.srl.method,
@@ -525,6 +591,8 @@ def evaluate(policy_path: str | os.PathLike, physics: str = "both", num_envs: in
     t2 = time.perf_counter()
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
     result["kpis"][kind] = compute_kpis(records, ctrl_dt)
+    if clip_lengths:
+      result.setdefault("per_clip", {})[kind] = per_clip_kpis(records, env.clip_names, ctrl_dt)
     records_by_kind[kind] = records
     result["timing_s"][kind] = {"compile": t1 - t0, "run": t2 - t1}
     if record_trajectories:
@@ -577,6 +645,8 @@ def format_table(result: dict[str, Any]) -> str:
     header += f" {'diff':>10} {'se':>9} {'rel':>8} {'tolerance':>12}  verdict"
   lines.append(header)
   for key in DEFAULT_TOLERANCES:
+    if all(result["kpis"][k].get(key) is None for k in kinds):
+      continue   # not a KPI of this task
     name = f"{key} ({KPI_UNITS[key]})" if KPI_UNITS[key] else key
     row = f"{name:<30}" + "".join(f" {_fmt(result['kpis'][k].get(key)):>11}" for k in kinds)
     if "comparison" in result:
@@ -588,6 +658,14 @@ def format_table(result: dict[str, Any]) -> str:
   command_speed = next(iter(result["kpis"].values())).get("command_speed")
   if command_speed is not None:
     lines.append(f"command speed, mean |cmd_xy| (the same on each side): {command_speed:.4g} m/s")
+  for kind, clips in result.get("per_clip", {}).items():
+    lines.append(f"per clip, {kind}: {'clip':<20} {'s':>6} {'success':>8} "
+                 f"{'keypoint mm':>12} {'local mm':>9} {'joint rad':>10}")
+    for name, row in clips.items():
+      lines.append(f"{'':<15}{name:<20} {row['seconds']:>6.1f} "
+                   f"{_fmt(row.get('success_rate')):>8} {_fmt(row.get('keypoint_error_mm')):>12} "
+                   f"{_fmt(row.get('keypoint_error_local_mm')):>9} "
+                   f"{_fmt(row.get('joint_pos_error')):>10}")
   if "verdict" in result:
     lines.append(f"verdict: {result['verdict']}")
   if result.get("unresolved"):

@@ -21,7 +21,6 @@ from envs.motions.clip import MotionClip, MotionError, save_clip
 from envs.motions.human import HumanMotion, parse_deepmimic
 from envs.motions.kinematics import RobotKinematics, kinematics
 from envs.motions.resample import clear_floor, concatenate, repeat, retime, reverse
-from envs.motions.retarget import retarget
 from envs.motions.validate import validate
 
 LIBRARY_DIR = "motions"   # robots/<robot>/motions/
@@ -139,6 +138,8 @@ def make_clip(recipe: Recipe, kin: RobotKinematics, sources: Sources,
               cache: dict[str, MotionClip] | None = None) -> MotionClip:
   """One library clip: each part retargeted (once per source), repeated, reversed, and
   the parts joined."""
+  from envs.motions.retarget import retarget  # mink: only where clips are made
+
   cache = {} if cache is None else cache
   pieces = []
   for part in recipe.parts:
