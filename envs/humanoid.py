@@ -91,6 +91,16 @@ def check_config(cfg: ml_collections.ConfigDict, max_fall_height: tuple[str, flo
   terrain.check_terrain_config(cfg.terrain)
 
 
+def check_reward_scales(scales: ml_collections.ConfigDict, positive: tuple[str, ...]) -> None:
+  """`reward.scales`: the terms in `positive` are rewards (weight >= 0), the others
+  non-negative penalties (weight <= 0)."""
+  for k, w in scales.items():
+    if k in positive:
+      check(w >= 0, f"reward.scales.{k}", w, ">= 0 (a tracking reward)")
+    else:
+      check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
+
+
 def robot_module(name: str):
   """The module robots.<name> (its SPEC, and constants.VELOCITY_LIMIT where published)."""
   if name not in ROBOTS:

@@ -96,11 +96,7 @@ def reward_config(stand_height: float, joint_vel_limit: float) -> dict:
 def check_reward(cfg: ml_collections.ConfigDict, spec: RobotSpec,
                  has_velocity_limits: bool) -> None:
   r = cfg.reward
-  for k, w in r.scales.items():
-    if k in POSITIVE_TERMS:
-      check(w >= 0, f"reward.scales.{k}", w, ">= 0 (a tracking reward)")
-    else:
-      check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
+  humanoid.check_reward_scales(r.scales, POSITIVE_TERMS)
   for k in ("tracking_lin_vel_sigma", "tracking_ang_vel_sigma", "feet_phase_sigma"):
     check(r[k] > 0, f"reward.{k}", r[k], "> 0")
   check(r.base_height_target > 0, "reward.base_height_target", r.base_height_target, "> 0")
