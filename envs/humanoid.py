@@ -101,6 +101,19 @@ def check_reward_scales(scales: ml_collections.ConfigDict, positive: tuple[str, 
       check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
 
 
+def check_soft_limits(cfg: ml_collections.ConfigDict, factor_keys: tuple[str, ...],
+                      has_velocity_limits: bool) -> None:
+  """The reward section's soft-limit factors (`factor_keys`, each in (0, 1]) and
+  `reward.joint_vel_limit` (HumanoidEnv._soft_joint_limits reads them)."""
+  r = cfg.reward
+  for k in factor_keys:
+    check(0 < r[k] <= 1, f"reward.{k}", r[k], "(0, 1]")
+  check(r.joint_vel_limit > 0 or (r.joint_vel_limit == 0 and has_velocity_limits),
+        "reward.joint_vel_limit", r.joint_vel_limit,
+        "> 0 rad/s, or 0 when the robot publishes constants.VELOCITY_LIMIT"
+        + ("" if has_velocity_limits else f" (robot {cfg.robot!r} does not)"))
+
+
 def robot_module(name: str):
   """The module robots.<name> (its SPEC, and constants.VELOCITY_LIMIT where published)."""
   if name not in ROBOTS:

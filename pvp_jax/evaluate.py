@@ -213,7 +213,7 @@ class ReferencePhysicsEnv:
                         "--keep-randomization works with --physics mjx only)")
     check_reference(reference, float(config.ctrl_dt))
     super().__init__(config)
-    self.reference = reference
+    self.reference_physics = reference
     self.stepper = ReferenceStepper(reference_model(self.mj_model, reference),
                                      reference_steps(reference, float(config.ctrl_dt)),
                                      nthread)

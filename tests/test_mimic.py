@@ -67,20 +67,45 @@ def test_user_clips_and_bad_motions(short_env, short_clip, tmp_path):
     envs.make("LimX-Oli-31dof-Mimic", start={"uniform_fraction": 1.5})
 
 
-def test_perfect_tracking_gives_each_tracking_term_its_maximum(short_env):
-  state = jax.jit(short_env.reset)(jax.random.PRNGKey(3))   # the reference's pose, no noise
-  q = short_env._measure(state.pipeline_state)
+@pytest.fixture(scope="module")
+def short_rollout(short_clip):
+  """Two envs on the short clip, terminations loosened so that nothing but the clip's
+  end stops an episode, run past the end: (env, reset state, per-step records)."""
+  env = envs.make("LimX-Oli-31dof-Mimic", motions=str(short_clip),
+                  domain_randomization={"enabled": False}, noise={"enabled": False},
+                  termination={"anchor_height": 10.0, "anchor_orientation": 2.0,
+                               "end_effector_height": 10.0, "min_base_height": 0.01,
+                               "max_tilt": 3.1})
+  wrapped = wrap_env(env, episode_length=1000, num_envs_total=2)
+  state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+  initial = state
+  step = jax.jit(wrapped.step)
+  action = jp.zeros((2, env.action_size))
+  records = []
+  for _ in range(SHORT_FRAMES + 2):
+    state = step(state, action)
+    records.append({k: np.asarray(v) for k, v in (
+        ("done", state.done), ("truncation", state.info["truncation"]),
+        ("completed", state.metrics["kpi/clip_completed"]),
+        ("frame", state.info["frame"]), ("obs", state.obs["state"]))})
+  return env, initial, {k: np.stack([r[k] for r in records]) for k in records[0]}
+
+
+def test_perfect_tracking_gives_each_tracking_term_its_maximum(short_env, short_rollout):
+  _, initial, _ = short_rollout
+  state = jax.tree_util.tree_map(lambda x: x[0], initial)  # env 0 at its reference's pose
+  data = state.pipeline_state
+  q = short_env._measure(data)
   ref = short_env.reference(state.info)
-  keypoints = state.pipeline_state.xpos[short_env._keypoint_bodies]
+  keypoints = data.xpos[short_env._keypoint_bodies]
   terms = short_env._reward_terms(q, q["joint_vel"], keypoints, ref, jp.zeros(31),
                                   jp.zeros(31))
   for term in ("joint_pos_tracking", "feet_distance_tracking", "waist_tracking"):
     assert float(terms[term]) == pytest.approx(1.0, abs=1e-4), term
   kpis = short_env._kpis(q, keypoints, ref)
   assert float(kpis["kpi/keypoint_error"]) < 1e-3 and float(kpis["kpi/joint_pos_error"]) < 1e-5
-  assert not bool(short_env._tracking_lost(state.pipeline_state, q, keypoints, ref))
+  assert not bool(short_env._tracking_lost(data, q, keypoints, ref))
   # The root 0.3 m above its reference: lost (BeyondMimic's 0.25 m).
-  data = state.pipeline_state
   lifted = data.replace(xpos=data.xpos.at[:, 2].add(0.3))
   assert bool(short_env._tracking_lost(lifted, q, lifted.xpos[short_env._keypoint_bodies], ref))
   # The proprio reference term of a robot on its reference: identity orientation.
@@ -106,28 +131,16 @@ def test_start_bins_and_adaptive_sampling():
   assert np.all(np.asarray(frames) <= np.where(np.asarray(clips) == 0, 248, 38))
 
 
-def test_clip_end_is_a_time_out(short_env):
-  wrapped = wrap_env(short_env, episode_length=1000, num_envs_total=2)
-  state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
-  step = jax.jit(wrapped.step)
-  reference = short_env.obs_layout["state"].slice("reference")
-  scale = jp.asarray(short_env._action_scale)
-  ends = []
-  for _ in range(SHORT_FRAMES + 2):
-    # position targets on the reference's joints (its term starts with them)
-    action = state.obs["state"][:, reference][:, :short_env.action_size] / scale
-    state = step(state, action)
-    ends.append((np.asarray(state.done), np.asarray(state.info["truncation"]),
-                 np.asarray(state.metrics["kpi/clip_completed"]),
-                 np.asarray(state.metrics["termination/tracking"])))
-  done, truncation, completed, lost = (np.stack(x) for x in zip(*ends))
-  assert not lost.any()
-  # each env's first episode ends exactly at its clip's end, as a time-out
-  first_end = done.argmax(axis=0)
-  for env in range(2):
-    t = first_end[env]
-    assert done[t, env] == truncation[t, env] == completed[t, env] == 1.0
-  assert np.isfinite(np.asarray(state.obs["state"])).all()
+def test_clip_end_is_a_time_out(short_rollout):
+  env, _, rec = short_rollout
+  assert np.isfinite(rec["obs"]).all()
+  for i in range(2):
+    t = int(rec["done"][:, i].argmax())   # each env's first episode ends ...
+    assert rec["done"][t, i] == 1.0
+    # ... at its clip's last frame, as a time-out (truncated, bootstrapped), completed
+    assert rec["frame"][t, i] == SHORT_FRAMES - 1
+    assert rec["truncation"][t, i] == rec["completed"][t, i] == 1.0
+    assert not rec["done"][:t, i].any() and not rec["completed"][:t, i].any()
 
 
 def test_every_method_builds_a_mimic_trainer():

@@ -253,9 +253,16 @@ def test_default_config_is_valid_and_has_paper_values():
 OLI = "LimX-Oli-31dof-Velocity"
 
 
+# The methods whose learner reads the humanoid's observation layout by name or by view
+# (PvP's privileged term, the proprio-only critic, the student's proprio input); the
+# others take the same vectors, and their learners run on PointMass above and, for the
+# SRL methods, build on the mimic task (tests/test_mimic.py).
+LAYOUT_METHODS = ("pvp", "tsd", "symmetric")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("method", METHODS)
-def test_every_method_runs_on_the_oli_velocity_env(method):
+@pytest.mark.parametrize("method", LAYOUT_METHODS)
+def test_layout_methods_run_on_the_oli_velocity_env(method):
   """2 iterations of 2 envs x 4 steps on the MJX humanoid (about a minute each on CPU,
   mostly the MJX compile): observation layouts, domain randomisation and PvP's
   'base_lin_vel' term by name all reach the learner."""

@@ -104,22 +104,14 @@ def reward_config() -> dict:
 def check_reward(cfg: ml_collections.ConfigDict, joint_names: tuple[str, ...],
                  has_velocity_limits: bool) -> None:
   r = cfg.reward
-  for k, w in r.scales.items():
-    if k in POSITIVE_TERMS:
-      check(w >= 0, f"reward.scales.{k}", w, ">= 0 (a tracking reward)")
-    else:
-      check(w <= 0, f"reward.scales.{k}", w, "<= 0 (the term is a non-negative penalty)")
+  humanoid.check_reward_scales(r.scales, POSITIVE_TERMS)
   for k in ("joint_pos_tracking_sigma", "feet_distance_sigma"):
     check(r[k] > 0, f"reward.{k}", r[k], "> 0")
   missing = [j for j in r.waist_joints if j not in joint_names]
   check(len(r.waist_joints) > 0 and not missing, "reward.waist_joints", tuple(r.waist_joints),
         f"joint names of {cfg.robot!r} ({missing} are not): {list(joint_names)}")
-  for k in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor",
-            "soft_torque_limit_factor"):
-    check(0 < r[k] <= 1, f"reward.{k}", r[k], "(0, 1]")
-  check(r.joint_vel_limit > 0 or (r.joint_vel_limit == 0 and has_velocity_limits),
-        "reward.joint_vel_limit", r.joint_vel_limit,
-        "> 0 rad/s, or 0 when the robot publishes constants.VELOCITY_LIMIT")
+  humanoid.check_soft_limits(cfg, ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor",
+                                   "soft_torque_limit_factor"), has_velocity_limits)
 
 
 # ----------------------------------------------------------------------------- tasks

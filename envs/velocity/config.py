@@ -100,12 +100,8 @@ def check_reward(cfg: ml_collections.ConfigDict, spec: RobotSpec,
   for k in ("tracking_lin_vel_sigma", "tracking_ang_vel_sigma", "feet_phase_sigma"):
     check(r[k] > 0, f"reward.{k}", r[k], "> 0")
   check(r.base_height_target > 0, "reward.base_height_target", r.base_height_target, "> 0")
-  for k in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor"):
-    check(0 < r[k] <= 1, f"reward.{k}", r[k], "(0, 1]")
-  check(r.joint_vel_limit > 0 or (r.joint_vel_limit == 0 and has_velocity_limits),
-        "reward.joint_vel_limit", r.joint_vel_limit,
-        "> 0 rad/s, or 0 when the robot publishes constants.VELOCITY_LIMIT"
-        + ("" if has_velocity_limits else f" (robot {cfg.robot!r} does not)"))
+  humanoid.check_soft_limits(cfg, ("soft_joint_pos_limit_factor",
+                                   "soft_joint_vel_limit_factor"), has_velocity_limits)
   patterns = tuple(r.joint_deviation_joints)
   try:
     matches = joint_pattern_matches(patterns, spec.joint_names)
