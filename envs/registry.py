@@ -26,7 +26,14 @@ def register(name: str, env_class: Callable[..., Any],
   _TASKS[name] = TaskSpec(env_class, default_config)
 
 
+def _load_tasks() -> None:
+  """Imports the task modules (they register themselves) on first use, so that light
+  parts of envs (envs.motions, envs.layout) load without JAX."""
+  import envs.tasks  # noqa: F401,PLC0415
+
+
 def registered() -> tuple[str, ...]:
+  _load_tasks()
   return tuple(sorted(_TASKS))
 
 
@@ -35,6 +42,7 @@ def default_config(name: str) -> ml_collections.ConfigDict:
 
 
 def _spec(name: str) -> TaskSpec:
+  _load_tasks()
   if name not in _TASKS:
     raise KeyError(f"unknown task {name!r}; registered tasks: {list(registered())}")
   return _TASKS[name]
