@@ -120,6 +120,10 @@ def base_config(robot: str, ctrl_dt: float, stand_height: float) -> ml_collectio
   cfg = dict(**humanoid.default_config(robot, ctrl_dt, stand_height), **motion_config(),
              **observation_config(), reward=reward_config())
   cfg["termination"].update(tracking_termination_config())
+  # The base's tilt limit judges the pelvis against the vertical, but the library's kicks
+  # and spins tilt it up to 96 degrees: here the tracking terminations judge orientation
+  # against the reference, and the base's check only catches a robot upside down.
+  cfg["termination"]["max_tilt"] = 3.0
   cfg["stand_height"] = stand_height
   return ml_collections.ConfigDict(cfg)
 
