@@ -33,6 +33,7 @@ KPIs, per physics (means over all envs and control steps unless said otherwise):
                                 for a policy that stands; next to command_speed (the
                                 mean |cmd_xy|, the same on both sides, reported only)
                                 for one that follows its commands
+  (motion imitation only)
   success_rate           -      mimic: episodes that reach their clip's end / episodes
                                 that ended (clip ends and terminations)
   joint_pos_error        rad    mimic: mean |q - q_ref| (kpi/joint_pos_error)
@@ -101,6 +102,8 @@ DEFAULT_TOLERANCES = {
     "mean_abs_torque": (1.0, 0.15),
     "nonfinite_steps": (0.0, 0.0),
 }
+MIMIC_KPIS = ("success_rate", "joint_pos_error", "keypoint_error_mm",
+              "keypoint_error_local_mm", "feet_distance_error_mm")  # motion imitation only
 KPI_UNITS = {"lin_vel_error": "m/s", "ang_vel_error": "rad/s", "base_speed": "m/s",
              "success_rate": "", "joint_pos_error": "rad", "keypoint_error_mm": "mm",
              "keypoint_error_local_mm": "mm", "feet_distance_error_mm": "mm",
@@ -402,23 +405,23 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
   if "abs_torque" in records:
     alive = ~done
     torque = float((np.asarray(records["abs_torque"]) * alive).sum() / max(alive.sum(), 1))
-  mm = lambda key: None if key not in metrics else 1e3 * float(metrics[key].mean())  # noqa: E731
-  success = None
-  if "kpi/clip_completed" in metrics:
+  mimic = {}
+  if "kpi/clip_completed" in metrics:   # motion imitation
     completed = float(metrics["kpi/clip_completed"].sum())
     ended = completed + float(falls.sum())
-    success = completed / ended if ended > 0 else None
+    mm = lambda key: 1e3 * float(metrics[key].mean())  # noqa: E731
+    mimic = {"success_rate": completed / ended if ended > 0 else None,
+             "joint_pos_error": mean("kpi/joint_pos_error"),
+             "keypoint_error_mm": mm("kpi/keypoint_error"),
+             "keypoint_error_local_mm": mm("kpi/keypoint_error_local"),
+             "feet_distance_error_mm": mm("kpi/feet_distance_error")}
   return {
       "lin_vel_error": mean("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
                             else "kpi/vel_error"),  # PointMass's name of the same error
       "ang_vel_error": mean("kpi/ang_vel_error"),
       "base_speed": mean("kpi/base_speed"),
       "command_speed": mean("kpi/command_speed"),  # the same on both sides: not compared
-      "success_rate": success,
-      "joint_pos_error": mean("kpi/joint_pos_error"),
-      "keypoint_error_mm": mm("kpi/keypoint_error"),
-      "keypoint_error_local_mm": mm("kpi/keypoint_error_local"),
-      "feet_distance_error_mm": mm("kpi/feet_distance_error"),
+      **mimic,
       "falls_per_env_minute": float(falls.sum() / minutes),
       "mean_episode_length_s": float(num_envs * num_steps * ctrl_dt / episodes),
       "mean_reward_per_step": float(np.nanmean(reward)) if np.isfinite(reward).any() else None,
@@ -491,6 +494,8 @@ def compare(mjx_kpis: dict, ref_kpis: dict, tolerances: dict[str, tuple[float, f
   whether the tolerance resolves it (tolerance >= 2 standard errors)."""
   out = {}
   for key, (tol_abs, tol_rel) in tolerances.items():
+    if key not in mjx_kpis and key not in ref_kpis:
+      continue   # a KPI of another task
     a, b = mjx_kpis.get(key), ref_kpis.get(key)
     row = {"mjx": a, "reference": b, "diff": None, "rel_diff": None, "tol_abs": tol_abs,
            "tol_rel": tol_rel, "verdict": "n/a", "diff_se": None, "resolved": None}
