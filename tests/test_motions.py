@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from envs.motions import importers, render
+from envs.motions import bvh, importers, render
 from envs.motions.clip import (MotionError, check_arrays, clip_from_arrays, load_clip,
                                read_npz, save_clip)
 from envs.motions.kinematics import kinematics, rotations
@@ -466,7 +466,7 @@ def _bvh_frames():
 
 
 def test_bvh_reads_keypoints_in_metres_z_up_facing_x(tmp_path):
-  human = importers.load_bvh(write_bvh(tmp_path / "t_pose.bvh", _bvh_frames()))
+  human = bvh.load_bvh(write_bvh(tmp_path / "t_pose.bvh", _bvh_frames()))
   assert human.num_frames == 3 and human.times[-1] == pytest.approx(0.08)
   p = {k: v[0] for k, v in human.positions.items()}
   np.testing.assert_allclose(p["pelvis"], [0.0, 0.0, 0.95], atol=1e-9)
@@ -487,27 +487,27 @@ def test_bvh_reads_keypoints_in_metres_z_up_facing_x(tmp_path):
 def test_bvh_rest_frame_mapping_and_errors(tmp_path):
   frames = _bvh_frames()
   path = write_bvh(tmp_path / "named.bvh", frames, _t_pose_skeleton("mixamorig:"))
-  rested = importers.load_bvh(path, rest_frame=1)
+  rested = bvh.load_bvh(path, rest_frame=1)
   np.testing.assert_allclose(rested.orientations["pelvis"][1], [1.0, 0, 0, 0], atol=1e-9)
-  mapped = importers.load_bvh(path, mapping={"torso": "mixamorig:Spine"})
+  mapped = bvh.load_bvh(path, mapping={"torso": "mixamorig:Spine"})
   assert mapped.positions["torso"][0, 2] == pytest.approx(1.05)
   with pytest.raises(MotionError, match=r"mapping 'torso' -> 'Chest': no such joint"):
-    importers.load_bvh(path, mapping={"torso": "Chest"})
+    bvh.load_bvh(path, mapping={"torso": "Chest"})
   with pytest.raises(MotionError, match=r"mapping keys \['tail'\] are not keypoints"):
-    importers.load_bvh(path, mapping={"tail": "Hips"})
+    bvh.load_bvh(path, mapping={"tail": "Hips"})
   with pytest.raises(MotionError, match=r"scale=1.*leg \(hip to foot\) is 83\.000 m"):
-    importers.load_bvh(path, scale=1.0)
+    bvh.load_bvh(path, scale=1.0)
   with pytest.raises(MotionError, match=r"rest_frame=3; allowed"):
-    importers.load_bvh(path, rest_frame=3)
+    bvh.load_bvh(path, rest_frame=3)
   skeleton = _t_pose_skeleton()
   upper = skeleton[2][2][2][0][2]                                # Spine1's children
   skeleton[2][2] = ("LowerBack", (0, 10, 0), [("UpperBack", (0, 14, 0), upper)])
   renamed = write_bvh(tmp_path / "renamed.bvh", frames, skeleton)
   with pytest.raises(MotionError, match=r"renamed\.bvh'?: no joint for keypoints \['torso'\]"):
-    importers.load_bvh(renamed)
+    bvh.load_bvh(renamed)
   (tmp_path / "broken.bvh").write_text("HIERARCHY\nJOINT x\n")
   with pytest.raises(MotionError, match=r"broken\.bvh'? is not a readable BVH file"):
-    importers.load_bvh(tmp_path / "broken.bvh")
+    bvh.load_bvh(tmp_path / "broken.bvh")
 
 
 def test_bvh_retargets_through_import_clip(tmp_path):

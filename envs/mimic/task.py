@@ -30,8 +30,6 @@ Conventions (documented decisions):
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jp
 import ml_collections
