@@ -360,8 +360,8 @@ def import_clip(path: str | os.PathLike, robot: str, fmt: str | None = None,
                       f"allowed: {allowed} (by suffix {sorted(FORMATS)} or fmt=)")
   if fmt == "csv":
     if fps is None:
-      raise MotionError(f"{str(path)!r}: a CSV holds no frame rate; pass fps, the rate "
-                        "it was written at (the LAFAN1 retargets: 30)")
+      raise MotionError(f"{str(path)!r}: a CSV holds no frame rate; give it (--fps, or "
+                        "fps=), the rate it was written at (the LAFAN1 retargets: 30)")
     _reject(path, fmt, joint_order=joint_order, human_options=human_options)
     return import_csv(path, robot, fps, out_fps)
   _reject(path, fmt, fps=fps)
