@@ -173,15 +173,21 @@ def test_smoke_run_of_the_mimic_experiment(mimic_run):
     assert key in last and np.isfinite(last[key]), key
 
 
-def test_evaluate_a_mimic_policy_on_both_physics(mimic_run, short_clip):
+def test_evaluate_a_mimic_policy(mimic_run, short_clip):
+  """The MJX side (the reference side's rollout is the velocity tests' machinery; here
+  it is only built, on the mimic task)."""
   workdir, _ = mimic_run
-  result = evaluate.evaluate(workdir / "policy.msgpack", "both", num_envs=2, seconds=0.4,
+  result = evaluate.evaluate(workdir / "policy.msgpack", "mjx", num_envs=2, seconds=0.4,
                              sets={"env.overrides.motions": str(short_clip)}, progress=False)
   assert result["episode_length"] >= SHORT_FRAMES   # long enough for the clip to end
-  for kind in ("mjx", "reference"):
-    kpis = result["kpis"][kind]
-    assert 0.0 <= kpis["success_rate"] <= 1.0 and kpis["keypoint_error_mm"] > 0
-    assert kpis["lin_vel_error"] is None   # a velocity KPI: not this task's
-    clip = result["per_clip"][kind]["short_walk"]
-    assert clip["seconds"] == pytest.approx(0.8, abs=0.02)   # both envs play it
+  kpis = result["kpis"]["mjx"]
+  assert 0.0 <= kpis["success_rate"] <= 1.0 and kpis["keypoint_error_mm"] > 0
+  assert kpis["lin_vel_error"] is None   # a velocity KPI: not this task's
+  clip = result["per_clip"]["mjx"]["short_walk"]
+  assert clip["seconds"] == pytest.approx(0.8, abs=0.02)   # both envs play it
   assert "keypoint_error_mm" in evaluate.format_table(result)
+  config = train.saved_config(workdir)
+  cfg = evaluate.eval_env_config(config, {"env.overrides.motions": str(short_clip)})
+  reference = evaluate.reference_env_class(type(envs.make(config.env.name, config=cfg)))(
+      evaluate.nominal_physics(cfg, envs.default_config(config.env.name)))
+  assert reference.clip_names == ("short_walk",) and reference.stepper.nstep == 10
