@@ -1,0 +1,46 @@
+"""The training env: a task vmapped over the whole env batch, with time-outs, the final
+observation of each episode and automatic resets."""
+
+from __future__ import annotations
+
+import jax
+from brax.envs.base import Wrapper
+from brax.envs.wrappers import training as brax_training
+
+
+class FinalObsWrapper(Wrapper):
+  """Keeps the observation of the step before Brax's AutoResetWrapper replaces it with
+  the reset observation, as info['final_obs']: V(s_T) of a time-out needs it."""
+
+  def reset(self, rng):
+    state = self.env.reset(rng)
+    state.info["final_obs"] = state.obs
+    return state
+
+  def step(self, state, action):
+    state = self.env.step(state, action)
+    state.info["final_obs"] = state.obs
+    return state
+
+
+def physics_impl(env) -> str | None:
+  """The MJX backend `env` runs, 'jax' or 'warp' (what its physics.impl 'auto' resolved
+  to on this machine); None for an env without MJX physics settings."""
+  return getattr(getattr(getattr(env, "config", None), "physics", None), "impl", None)
+
+
+def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
+  """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
+  With domain randomisation every one of the num_seeds * num_envs envs gets its own
+  model (so seeds see different slices)."""
+  if hasattr(env, "for_batch"):
+    env = env.for_batch(num_envs_total)
+  randomization_fn = getattr(env, "randomization_fn", None)
+  if randomization_fn is None:
+    wrapped = brax_training.VmapWrapper(env)
+  else:
+    rng = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), num_envs_total)
+    wrapped = brax_training.DomainRandomizationVmapWrapper(
+        env, lambda sys: randomization_fn(sys, rng))
+  wrapped = brax_training.EpisodeWrapper(wrapped, episode_length, action_repeat=1)
+  return brax_training.AutoResetWrapper(FinalObsWrapper(wrapped))
