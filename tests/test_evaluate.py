@@ -25,7 +25,9 @@ from pvp_jax.training import make_trainer
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 OLI = "LimX-Oli-31dof-Velocity"
-KPIS = tuple(k for k in evaluate.DEFAULT_TOLERANCES if k not in evaluate.MIMIC_KPIS)
+# the KPIs of a velocity task's run without held commands (--command adds COMMAND_KPIS)
+KPIS = tuple(k for k in evaluate.DEFAULT_TOLERANCES
+             if k not in evaluate.MIMIC_KPIS + evaluate.COMMAND_KPIS)
 # qpos agreement (m, rad) of MJX (float32) and MuJoCo C (float64) at the same dt and
 # solver iterations over 10 control steps. Open loop the two agree to float32 rounding
 # (~3e-7); closed loop the policy sees the documented one-substep kinematics lag and

@@ -1,6 +1,7 @@
 """Headless pictures of robots and motion clips: one pose, a strip of frames (PNG), a
 video (mp4), with the camera following the root and, optionally, a reference clip drawn
-as a translucent second robot beside (or over) the first.
+as a translucent second robot beside (or over) the first, and arrows over the scene
+(the evaluator's videos draw the command with them, pvp_jax/eval_video.py).
 
 MuJoCo renders offscreen through OpenGL. Without a display the backend must be EGL
 (Mesa's software EGL works on CPU-only Linux) or OSMesa; MuJoCo picks it from MUJOCO_GL
@@ -28,6 +29,7 @@ from envs.motions.kinematics import kinematics
 # visual meshes); with meshes, the robot's other geoms are made transparent instead.
 GEOM_GROUPS = (0, 1, 2, 3)
 GHOST_RGBA = (0.35, 0.65, 1.0, 0.45)   # the reference robot: translucent blue
+ARROW_WIDTH = 0.02                     # m, shaft of an arrow drawn over the scene
 _GL_MODULES = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa"}
 
 
@@ -104,8 +106,11 @@ class PoseRenderer:
     self.renderer.close()
 
   def draw(self, qpos: np.ndarray, camera: mujoco.MjvCamera,
-           ghost_qpos: np.ndarray | None = None) -> np.ndarray:
-    """RGB image [H, W, 3] of the model at `qpos` (and translucent at `ghost_qpos`)."""
+           ghost_qpos: np.ndarray | None = None,
+           arrows: Sequence[tuple[np.ndarray, np.ndarray, Sequence[float]]] = ()
+           ) -> np.ndarray:
+    """RGB image [H, W, 3] of the model at `qpos` (and translucent at `ghost_qpos`),
+    with `arrows` (start xyz, end xyz, rgba; world frame) drawn over the scene."""
     self.data.qpos[:] = qpos
     mujoco.mj_forward(self.model, self.data)
     scene = self.renderer.scene
@@ -119,6 +124,15 @@ class PoseRenderer:
                           mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
       for i in range(first, scene.ngeom):
         scene.geoms[i].rgba[:] = GHOST_RGBA
+    for start, end, rgba in arrows:
+      if scene.ngeom >= scene.maxgeom:
+        break
+      geom = scene.geoms[scene.ngeom]
+      mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3),
+                          np.zeros(9), np.asarray(rgba, np.float32))
+      mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, ARROW_WIDTH,
+                           np.asarray(start, np.float64), np.asarray(end, np.float64))
+      scene.ngeom += 1
     return self.renderer.render()
 
   def draw_on_root(self, qpos: np.ndarray, root_body: str) -> np.ndarray:
@@ -241,6 +255,17 @@ def render_video(clip: MotionClip, out_path: str | os.PathLike, width: int = 480
                  shadows: bool = False) -> pathlib.Path:
   """Writes `clip` as an H.264 mp4 at `fps` frames per second of real time (the clip's
   frames nearest each video frame); `reference` and `shadows` as in `clip_frames`."""
+  out_path = check_video_args(out_path, width, height, fps)
+  times = np.arange(int(np.floor(clip.duration * fps + 1e-6)) + 1) / fps
+  frames = np.minimum(np.round(times * clip.fps).astype(int), clip.num_frames - 1)
+  images = clip_frames(clip, frames.tolist(), width, height, reference, reference_offset,
+                       shadows)
+  return write_video(out_path, images, fps)
+
+
+def check_video_args(out_path: str | os.PathLike, width: int, height: int,
+                     fps: float) -> pathlib.Path:
+  """Fails fast, before any frame is rendered, on a video that could not be written."""
   out_path = pathlib.Path(out_path)
   if out_path.suffix.lower() != ".mp4":
     raise MotionError(f"render_video: {str(out_path)!r} must end in .mp4")
@@ -249,11 +274,14 @@ def render_video(clip: MotionClip, out_path: str | os.PathLike, width: int = 480
                       "height (H.264 with 4:2:0 colour)")
   if not fps > 0:
     raise MotionError(f"render_video: fps={fps!r}; allowed: > 0")
-  times = np.arange(int(np.floor(clip.duration * fps + 1e-6)) + 1) / fps
-  frames = np.minimum(np.round(times * clip.fps).astype(int), clip.num_frames - 1)
-  images = clip_frames(clip, frames.tolist(), width, height, reference, reference_offset,
-                       shadows)
+  return out_path
+
+
+def write_video(out_path: str | os.PathLike, images: Sequence[np.ndarray],
+                fps: float) -> pathlib.Path:
+  """Writes RGB images [H, W, 3] as an H.264 mp4 at `fps` frames per second."""
   import mediapy
+  out_path = pathlib.Path(out_path)
   mediapy.set_ffmpeg(ffmpeg_path())
   out_path.parent.mkdir(parents=True, exist_ok=True)
   mediapy.write_video(out_path, images, fps=fps)
