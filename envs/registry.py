@@ -11,6 +11,14 @@ from typing import Any, Callable
 
 import ml_collections
 
+from pvp_jax.config import ConfigError
+
+
+class UnknownTaskError(ConfigError, KeyError):
+  """A task name that is not registered: a ConfigError (the CLIs print it as one line)
+  and, for callers that look a name up, a KeyError."""
+  __str__ = BaseException.__str__   # KeyError's would quote the message
+
 
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
@@ -44,7 +52,8 @@ def default_config(name: str) -> ml_collections.ConfigDict:
 def _spec(name: str) -> TaskSpec:
   _load_tasks()
   if name not in _TASKS:
-    raise KeyError(f"unknown task {name!r}; registered tasks: {list(registered())}")
+    raise UnknownTaskError(f"config key 'env.name' got {name!r}; allowed: one of "
+                           f"{list(registered())} (the registered tasks)")
   return _TASKS[name]
 
 

@@ -4,7 +4,9 @@ The state pytree is saved with a JSON manifest of its leaves (path, shape, dtype
 checkpoint from another configuration is refused with a message naming the first leaves
 that differ instead of failing deep inside orbax, and an unreadable checkpoint is
 reported as such. Saving never deletes a good checkpoint before the new one is complete
-(orbax writes to a temporary folder and renames it).
+(orbax writes to a temporary folder and renames it). In a run of several processes every
+process saves and restores its own shards (orbax's multi-host checkpointing; the folder
+must be one they share), and a checkpoint resumes with the process count that wrote it.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ def leaf_manifest(tree: Any) -> list[list[Any]]:
   """[path, shape, dtype] of every leaf, in tree order."""
   leaves = jax.tree_util.tree_leaves_with_path(tree)
   return [[jax.tree_util.keystr(path), list(np.shape(leaf)), str(jax.numpy.dtype(
-      getattr(leaf, "dtype", np.asarray(leaf).dtype)))] for path, leaf in leaves]
+      leaf.dtype if hasattr(leaf, "dtype") else np.asarray(leaf).dtype))]
+          for path, leaf in leaves]  # from the metadata: a leaf may span other processes
 
 
 def manifest_mismatch(saved: list, expected: list, saved_name: str = "checkpoint",
@@ -72,7 +75,8 @@ class Checkpointer:
     return self._manager.latest_step()
 
   def save(self, step: int, state: Any, metadata: dict[str, Any] | None = None) -> None:
-    meta = {"manifest": leaf_manifest(state), **(metadata or {})}
+    meta = {"manifest": leaf_manifest(state), "num_processes": jax.process_count(),
+            **(metadata or {})}
     self._manager.save(step, args=ocp.args.Composite(
         state=ocp.args.StandardSave(_payload(state)), meta=ocp.args.JsonSave(meta)), force=True)
     self._manager.wait_until_finished()
@@ -95,6 +99,12 @@ class Checkpointer:
   def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
     """Restores the state at `step` (default: latest) into the structure of `like`."""
     step, meta = self.metadata(step)
+    processes = int(meta.get("num_processes", 1))
+    if processes != jax.process_count():
+      raise CheckpointError(
+          f"checkpoint {self.directory / str(step)} was written by a run of {processes} "
+          f"process(es), this run has {jax.process_count()}; allowed: resume with "
+          f"distributed.num_processes={processes} (the same processes and devices)")
     mismatch = manifest_mismatch(meta.get("manifest", []), leaf_manifest(like))
     if mismatch:
       raise CheckpointError(f"checkpoint {self.directory / str(step)} does not fit the "

@@ -27,6 +27,9 @@ ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
 AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
 LR_SCHEDULES = ("adaptive", "fixed")
+# ppo.shuffle: 'global' draws each minibatch from the whole rollout; 'device' from each
+# device's own envs (equal shares), so the minibatch gather stays on the device.
+SHUFFLES = ("global", "device")
 COMPUTE_DTYPES = ("float32", "bfloat16")
 
 
@@ -80,6 +83,7 @@ def default_config() -> ml_collections.ConfigDict:
   c.ppo.normalize_advantages = True
   c.ppo.normalize_rewards = True
   c.ppo.bootstrap_timeouts = True
+  c.ppo.shuffle = "global"      # or 'device': minibatches from each device's envs (SHUFFLES)
 
   c.srl = ml_collections.ConfigDict()
   c.srl.method = "none"
@@ -136,7 +140,46 @@ def default_config() -> ml_collections.ConfigDict:
   c.checkpoint.env_state = True
   c.smoke = False               # shrink to a seconds-long CPU run (tests, CI, notebooks)
   c.cpu_fallback = True         # without a GPU, reduce envs/iterations (with a notice)
+  c.distributed = distributed_defaults()
   return c
+
+
+def distributed_defaults() -> ml_collections.ConfigDict:
+  """Launch settings of a multi-process run (pvp_jax.distributed, docs/distributed.md):
+  one process per host, all of them started with the same config. Unset (the defaults),
+  they come from the scheduler's environment that jax.distributed.initialize reads
+  (SLURM, Open MPI, ...) when it runs several processes, else the run is one process.
+  Checked by `validate_distributed`, below."""
+  d = ml_collections.ConfigDict()
+  d.coordinator = ""            # "HOST:PORT" of process 0's coordinator; "": the scheduler's
+  d.num_processes = -1          # -1: the scheduler's count, else 1
+  d.process_id = -1             # this process's rank 0..num_processes-1; -1: the scheduler's
+  d.initialization_timeout = 300  # seconds the processes wait for each other at the start
+  d.heartbeat_timeout = 100     # seconds after which a silent process counts as dead
+  return d
+
+
+def validate_distributed(c: ml_collections.ConfigDict) -> None:
+  """The `distributed` keys of `distributed_defaults`."""
+  coordinator = _get(c, "distributed.coordinator")
+  if not isinstance(coordinator, str):
+    _fail("distributed.coordinator", coordinator, "'HOST:PORT' or '' (the scheduler's)")
+  if coordinator:
+    host, _, port = coordinator.rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+      _fail("distributed.coordinator", coordinator,
+            "'HOST:PORT' with a port in 1..65535, or '' (the scheduler's)")
+  num = _get(c, "distributed.num_processes")
+  _int(c, "distributed.num_processes", what="-1 (the scheduler's) or an integer >= 1")
+  if num == 0 or num < -1:
+    _fail("distributed.num_processes", num, "-1 (the scheduler's) or an integer >= 1")
+  rank = _get(c, "distributed.process_id")
+  _int(c, "distributed.process_id", what="-1 (the scheduler's) or an integer >= 0")
+  if rank < -1 or (num >= 1 and rank >= num):
+    _fail("distributed.process_id", rank, "-1 (the scheduler's) or 0.."
+          f"{num - 1 if num >= 1 else 'num_processes - 1'}")
+  _int(c, "distributed.initialization_timeout", low=1, what="an integer >= 1 (seconds)")
+  _int(c, "distributed.heartbeat_timeout", low=1, what="an integer >= 1 (seconds)")
 
 
 class ConfigError(ValueError):
@@ -239,6 +282,7 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   _float(c, p + "max_grad_norm", low=0.0, low_open=True, what="a number > 0")
   for key in ("normalize_advantages", "normalize_rewards", "bootstrap_timeouts"):
     _bool(c, p + key)
+  _choice(c, p + "shuffle", SHUFFLES)
   batch = c.num_envs * c.num_steps
   if batch % c.ppo.num_minibatches:
     _fail("ppo.num_minibatches", c.ppo.num_minibatches,
@@ -318,6 +362,8 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     _bool(c, "checkpoint.env_state")
     _bool(c, "smoke")
     _bool(c, "cpu_fallback")
+  if "distributed" in c:
+    validate_distributed(c)
   return config
 
 

@@ -88,6 +88,17 @@ class RunLogger:
       self._wandb.finish()
 
 
+class DiscardLogger:
+  """RunLogger's stand-in on the processes other than process 0 of a multi-process run:
+  process 0 logs the metrics, which every process holds."""
+
+  def log(self, step: int, scalars: Mapping[str, float], seed: int = 0) -> None:
+    del step, scalars, seed
+
+  def close(self) -> None:
+    pass
+
+
 def read_metrics(workdir: str | os.PathLike) -> list[dict[str, float]]:
   path = pathlib.Path(workdir) / METRICS_FILE
   if not path.exists():

@@ -3,6 +3,9 @@
     python -m pvp_jax.train --config experiments/velocity.py --workdir runs/vel \\
         [--config.srl.method=pvp] [--config.num_seeds=3] [--config.smoke=True]
     python -m pvp_jax.train --resume runs/vel       # continue a stopped or killed run
+    python -m pvp_jax.train ... --config.distributed.coordinator=HOST:PORT \\
+        --config.distributed.num_processes=N --config.distributed.process_id=I
+                                                    # one of N processes (docs/distributed.md)
 
 The host only logs and checkpoints: every `log.every` iterations run in one jitted call.
 The workdir receives `config.json` (the resolved config; physics.impl 'auto' as the
@@ -10,7 +13,8 @@ backend it chose), `run_info.json` (package version, git commit, devices),
 `metrics.jsonl`, TensorBoard events, `checkpoints/` and `policy.msgpack`: the
 deterministic policy of seed 0 (actor + normaliser + config, a few MB at most;
 `pvp_jax.policy.load_policy`, `python -m pvp_jax.evaluate`), rewritten with every
-checkpoint and at the end.
+checkpoint and at the end. In a run of several processes (pvp_jax.distributed) process 0
+writes these files, and every process writes its shards of the checkpoints.
 """
 
 from __future__ import annotations
@@ -32,8 +36,9 @@ import numpy as np
 
 import pvp_jax
 from pvp_jax import config as config_lib
+from pvp_jax import distributed
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
-from pvp_jax.logger import Progress, RunLogger, git_commit, to_scalars
+from pvp_jax.logger import DiscardLogger, Progress, RunLogger, git_commit, to_scalars
 from pvp_jax.policy import POLICY_FILE, save_policy
 
 CONFIG_FILE = "config.json"
@@ -44,6 +49,7 @@ RUN_INFO_FILE = "run_info.json"
 DONE_FILE = "DONE"
 STOPPED_EXIT_CODE = 128 + signal.SIGTERM  # the CLI's status when SIGTERM stopped a run
 USAGE_ERROR_EXIT_CODE = 2  # a CLI's status on a user input error, as argparse's
+PEER_FAILURE_EXIT_CODE = 3  # another process of a multi-process run stopped
 PROG = "python -m pvp_jax.train"
 
 
@@ -195,30 +201,37 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
   seed-mean scalars (its SRL metrics only where it applied the term). With `resume`,
   continues from the latest checkpoint. SIGTERM stops it after the current `log.every`
-  block, with a checkpoint and without the DONE file."""
+  block, with a checkpoint and without the DONE file. In a run of several processes
+  every process calls it with the same config and workdir (a shared folder)."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
+  primary = distributed.is_primary()
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   trainer = make_trainer(config)
   config = with_resolved_physics(config, trainer)
   checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
   state, start = start_state(trainer, checkpointer, int(config.seed), resume)
-  if resume:
-    print(f"[pvp_jax] resumed {workdir} at iteration {start}")
-  (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
-  (workdir / RUN_INFO_FILE).write_text(json.dumps({
-      "pvp_jax_version": pvp_jax.__version__, "git_commit": git_commit(pathlib.Path(
-          __file__).parent), "jax_version": jax.__version__,
-      "devices": [str(d) for d in jax.devices()], "argv": sys.argv,
-      "started": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=2))
-  logger = RunLogger(workdir, tensorboard=bool(config.log.tensorboard),
-                     wandb=bool(config.log.wandb), wandb_project=config.log.wandb_project,
-                     wandb_mode=config.log.wandb_mode, run_name=workdir.name,
-                     config=config.to_dict(), resume_iteration=start if resume else None)
+  if primary:
+    if resume:
+      print(f"[pvp_jax] resumed {workdir} at iteration {start}")
+    (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
+    (workdir / RUN_INFO_FILE).write_text(json.dumps({
+        "pvp_jax_version": pvp_jax.__version__, "git_commit": git_commit(pathlib.Path(
+            __file__).parent), "jax_version": jax.__version__,
+        "num_processes": jax.process_count(),
+        "devices": [str(d) for d in jax.devices()], "argv": sys.argv,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=2))
+    logger = RunLogger(workdir, tensorboard=bool(config.log.tensorboard),
+                       wandb=bool(config.log.wandb), wandb_project=config.log.wandb_project,
+                       wandb_mode=config.log.wandb_mode, run_name=workdir.name,
+                       config=config.to_dict(), resume_iteration=start if resume else None)
+  else:
+    logger = DiscardLogger()
   steps_per_iteration = int(config.num_envs) * int(config.num_steps)  # per seed
   total = int(config.num_iterations)
-  bar = Progress(total, start, steps_per_iteration * trainer.num_seeds, disable=not progress)
+  bar = Progress(total, start, steps_per_iteration * trainer.num_seeds,
+                 disable=not (progress and primary))
   chunk = int(config.log.every)
   last: dict[str, float] = {}
   iteration = start
@@ -228,14 +241,16 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
     checkpointer.save(iteration, state if keep_envs else state.replace(env_state=None),
                       {"iteration": iteration, "env_state": keep_envs,
                        "config": json.loads(config.to_json_best_effort())})
-    save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
+    write_policy(workdir, trainer, state)
 
+  stopped = False
   with contextlib.ExitStack() as cleanup:
     cleanup.callback(checkpointer.close)
     cleanup.callback(logger.close)
     cleanup.callback(bar.close)
     stop = cleanup.enter_context(stop_on_sigterm())
-    while iteration < total and not stop.is_set():
+    cleanup.enter_context(distributed.failures_as_peer_failure())
+    while iteration < total and not stopped:
       n = min(chunk, total - iteration)
       state, metrics = trainer.run(state, n, donate=True)
       metrics = jax.device_get(metrics)
@@ -250,17 +265,28 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
           scalars["perf/env_steps_per_s"] = sps
           logger.log(iteration + i, scalars, seed=seed)
       iteration += n
-      if (iteration % int(config.checkpoint.every) == 0 or iteration == total
-          or stop.is_set()):
+      stopped = distributed.any_process(stop.is_set())   # every process stops together
+      if (iteration % int(config.checkpoint.every) == 0 or iteration == total or stopped):
         save_checkpoint()
-  if stop.is_set() and iteration < total:
-    print(f"[pvp_jax] SIGTERM: stopped at iteration {iteration} with a checkpoint; "
-          f"continue with --resume {workdir}", flush=True)
-    return last
-  if iteration == start:  # no iteration ran (e.g. resumed when done): no policy written yet
-    save_policy(workdir / POLICY_FILE, trainer, state, seed=0)
-  (workdir / DONE_FILE).write_text(f"{iteration}\n")
+    if stopped and iteration < total:
+      if primary:
+        print(f"[pvp_jax] SIGTERM: stopped at iteration {iteration} with a checkpoint; "
+              f"continue with --resume {workdir}", flush=True)
+      return last
+    if iteration == start:  # no iteration ran (e.g. resumed when done): no policy written yet
+      write_policy(workdir, trainer, state)
+    if primary:
+      (workdir / DONE_FILE).write_text(f"{iteration}\n")
+    distributed.barrier("pvp_jax: DONE written")
   return last
+
+
+def write_policy(workdir: pathlib.Path, trainer, state) -> None:
+  """policy.msgpack of seed 0, written by process 0 (the learner is replicated: every
+  process holds all of it)."""
+  if distributed.is_primary():
+    save_policy(workdir / POLICY_FILE, trainer,
+                state.replace(learner=jax.device_get(state.learner)), seed=0)
 
 
 def compilation_cache_folder(path: str | None) -> str | None:
@@ -293,6 +319,10 @@ def main(argv: Sequence[str]) -> None:
     _train(flags_)
   except (config_lib.ConfigError, CheckpointError) as error:
     exit_with_usage_error(PROG, error)
+  except distributed.PeerFailure as error:
+    # One line, at once: the distributed runtime's shutdown would wait for the dead process.
+    print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
+    distributed.exit_now(PEER_FAILURE_EXIT_CODE)
 
 
 def _train(flags_) -> None:
@@ -303,6 +333,7 @@ def _train(flags_) -> None:
     workdir = pathlib.Path(flags_.resume)
     if config is None:
       config = saved_config(workdir)
+    _start_processes(config)
     config = config_lib.resolve(config)
     run(config, workdir, resume=has_checkpoint(workdir), progress=not flags_.no_progress)
     _exit_if_stopped(workdir)
@@ -311,12 +342,20 @@ def _train(flags_) -> None:
     raise config_lib.ConfigError("--config is required (e.g. --config "
                                  "experiments/velocity.py), or --resume WORKDIR")
   workdir = flags_.workdir or f"runs/{config.env.name}_{config.srl.method}_{int(time.time())}"
+  _start_processes(config)
   config = config_lib.resolve(config)
   if has_checkpoint(workdir):
     raise config_lib.ConfigError(f"--workdir {workdir} already holds checkpoints; continue "
                                  f"it with --resume {workdir} or choose another --workdir")
   run(config, workdir, progress=not flags_.no_progress)
   _exit_if_stopped(workdir)
+
+
+def _start_processes(config: ml_collections.ConfigDict) -> None:
+  """Joins the other processes of a multi-process run (config.distributed), before
+  anything else starts JAX's backends."""
+  config_lib.validate_distributed(config)
+  distributed.initialize(config.distributed)
 
 
 def _exit_if_stopped(workdir: str | pathlib.Path) -> None:

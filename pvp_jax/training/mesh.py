@@ -17,6 +17,10 @@ def make_mesh(devices) -> Mesh:
   return Mesh(np.array(devices), (AXIS,))
 
 
+def replicated(mesh: Mesh) -> NamedSharding:
+  return NamedSharding(mesh, P())
+
+
 def state_shardings(mesh: Mesh, state: TrainState) -> TrainState:
   """Learner replicated, env batch sharded over the mesh."""
   replicated = NamedSharding(mesh, P())

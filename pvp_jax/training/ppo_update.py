@@ -20,7 +20,8 @@ from brax.training.acme import running_statistics
 from pvp_jax import ppo
 from pvp_jax.gae import bootstrap_timeouts, compute_gae
 from pvp_jax.srl import SlotView, SRLState
-from pvp_jax.training.minibatches import epochs, reduce_stats
+from pvp_jax.training.minibatches import (env_blocks, epochs, global_indices, reduce_stats,
+                                         take, to_blocks)
 from pvp_jax.training.srl_batch import _encoder_inputs, shared_input_keys
 from pvp_jax.training.state import LearnerState
 
@@ -66,7 +67,7 @@ class PPOUpdate:
     return jax.vmap(functools.partial(self._update, srl_on=srl_on))(learner, traj, last_value)
 
   def _update(self, learner: LearnerState, traj: dict, last_value, srl_on: bool):
-    """One seed's update: rewards -> GAE -> the flat sample batch -> the minibatches."""
+    """One seed's update: rewards -> GAE -> the sample blocks -> the minibatches."""
     cfg = self.config.ppo
     num_steps, num_envs = traj["done"].shape
     rewards = traj["reward"]
@@ -85,14 +86,18 @@ class PPOUpdate:
     nobs = self.normalize(learner.obs_norm, traj["obs"])
     encoder_inputs = {"policy_encoder": self.actor_input(nobs),
                       "value_encoder": self.critic_input(nobs)}
-    flat = lambda x: x.reshape((num_steps * num_envs,) + x.shape[2:])  # noqa: E731
+    blocks = self.shuffle_blocks
+    as_blocks = lambda x: self._constrain_blocks(to_blocks(x, blocks))  # noqa: E731
     log_std = learner.params["log_std"]
     samples = ppo.PPOBatch(
-        actor_obs=flat(encoder_inputs["policy_encoder"]),
-        critic_obs=flat(encoder_inputs["value_encoder"]),
-        action=flat(traj["action"]), log_prob=flat(traj["log_prob"]), mean=flat(traj["mean"]),
-        log_std=jnp.broadcast_to(log_std, (num_steps * num_envs,) + log_std.shape),
-        value=flat(traj["value"]), advantage=flat(advantages), target=flat(targets))
+        actor_obs=as_blocks(encoder_inputs["policy_encoder"]),
+        critic_obs=as_blocks(encoder_inputs["value_encoder"]),
+        action=as_blocks(traj["action"]), log_prob=as_blocks(traj["log_prob"]),
+        mean=as_blocks(traj["mean"]),
+        log_std=jnp.broadcast_to(log_std, (blocks, num_steps * num_envs // blocks)
+                                 + log_std.shape),
+        value=as_blocks(traj["value"]), advantage=as_blocks(advantages),
+        target=as_blocks(targets))
     srl_data = None
     if srl_on and self.method is not None:
       next_nobs = self.normalize(learner.obs_norm, traj["next_obs"]) if "next_obs" in traj else None
@@ -102,7 +107,7 @@ class PPOUpdate:
       return self._minibatch_update(learner, samples, srl_data, idx, key, num_envs, srl_on)
 
     learner, stats = epochs(learner, minibatch, num_steps * num_envs, int(cfg.num_epochs),
-                            int(cfg.num_minibatches))
+                            int(cfg.num_minibatches), blocks)
     if self.config.normalize_observations:
       learner = learner.replace(obs_norm=running_statistics.update(
           learner.obs_norm, traj["obs"], std_min_value=1e-2))
@@ -114,11 +119,13 @@ class PPOUpdate:
 
   def _minibatch_update(self, learner: LearnerState, samples, srl_data, idx, key,
                         num_envs: int, srl_on: bool):
+    """One Adam step on the minibatch idx [D, B / D] (block-local indices, see
+    minibatches.py) of `samples` (blocks [D, T N / D, ...])."""
     cfg = self.config.ppo
-    batch = jax.tree.map(lambda x: x[idx], samples)
+    batch = jax.tree.map(lambda x: self._constrain_blocks(take(x, idx)), samples)
     use_srl = srl_on and self.method is not None
-    srl_batch = (self._srl_batch(srl_data, _encoder_inputs(batch)[self.encoder_key],
-                                 idx[:self.srl_rows(idx.shape[0])], num_envs)
+    srl_batch = (self._minibatch_srl_batch(srl_data, _encoder_inputs(batch)[self.encoder_key],
+                                           idx, num_envs)
                  if use_srl else None)
     srl_params = learner.srl.params if use_srl else None
     loss_fn = functools.partial(self._loss, srl_extra=learner.srl.extra if use_srl else None,
@@ -154,6 +161,19 @@ class PPOUpdate:
       stats["srl/loss"] = srl_loss
       stats.update({f"srl/{k}": v for k, v in aux.items()})
     return learner, stats
+
+  def _minibatch_srl_batch(self, srl_data, encoder_input, idx, num_envs: int) -> dict:
+    """The SRL batch of the minibatch idx [D, B / D]: per block when the SRL loss sees
+    every row (the gathers stay on each device), else of the minibatch's first srl_rows
+    rows, whose SRL inputs are gathered by their rollout indices (across the blocks when
+    there are several)."""
+    size = idx.size
+    rows = self.srl_rows(size)
+    if idx.shape[0] > 1 and rows == size:
+      per_block = {k: env_blocks(v, idx.shape[0]) for k, v in srl_data.items()}
+      return self._srl_batch(per_block, encoder_input, idx, num_envs // idx.shape[0])
+    return self._srl_batch(srl_data, encoder_input, global_indices(idx, num_envs)[:rows],
+                           num_envs)
 
   def _loss(self, params, srl_params, srl_extra, batch: ppo.PPOBatch, srl_batch, rng):
     """PPO loss of a minibatch, plus coef * SRL loss unless srl_batch is None (built by

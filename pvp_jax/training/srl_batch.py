@@ -13,6 +13,7 @@ loss too (`PPOUpdate._srl_encode` tells them by identity).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from pvp_jax import ppo
@@ -74,28 +75,42 @@ class SRLBatch:
     return min(max(aligned, SRL_ROW_ALIGN), minibatch_size)
 
   def _srl_batch(self, srl_data, encoder_input, idx, num_envs) -> dict:
-    """The method's batch for the minibatch's first len(idx) samples (idx: their rollout
-    indices; encoder_input: the whole minibatch's PPO input). Keys equal to the PPO input
-    get that very array (its first rows when idx is shorter), PvP's other views SlotViews
-    of it (the slot replaced by the privileged part or by zeros), so `_srl_encode` can
-    hand the method features of the PPO forward."""
+    """The method's batch for the minibatch's first idx.size samples (idx: their rollout
+    indices t * num_envs + n into srl_data [T, N, ...]; or per block, idx [D, b] into
+    srl_data [D, T, N / D, ...] for all the minibatch's rows, block-major;
+    encoder_input: the whole minibatch's PPO input). Keys equal to the PPO input get that
+    very array (its first rows when idx is shorter), PvP's other views SlotViews of it
+    (the slot replaced by the privileged part or by zeros), so `_srl_encode` can hand
+    the method features of the PPO forward."""
     horizon = self.method.sequence_horizon
+    per_block = idx.ndim == 2
     t, n = idx // num_envs, idx % num_envs
     shared = shared_input_keys(self.method, self.encoder_key)
-    rows = idx.shape[0]
+    rows = idx.size
     shared_input = encoder_input if rows == encoder_input.shape[0] else encoder_input[:rows]
     batch = {key: shared_input for key in self.method.batch_keys if key in shared}
     if self.method.name == "pvp":
       cols = self.pvp_columns
       if "view_full" not in shared:
-        batch["view_full"] = SlotView(encoder_input, srl_data["privileged_part"][t, n], cols)
+        batch["view_full"] = SlotView(
+            encoder_input, _take(srl_data["privileged_part"], t, n, per_block), cols)
       if "view_masked" not in shared:
         batch["view_masked"] = SlotView(
             encoder_input, jnp.zeros((rows, len(cols)), encoder_input.dtype), cols)
     if horizon:
-      num_steps = srl_data["done"].shape[0]
-      ts = jnp.clip(t[:, None] + jnp.arange(horizon + 1)[None], 0, num_steps - 1)
-      batch["seq_x"] = srl_data["x"][ts, n[:, None]]
-      batch["seq_action"] = srl_data["action"][ts[:, :horizon], n[:, None]]
-      batch["seq_valid"] = srl_data["valid"][t, n]
+      num_steps = srl_data["done"].shape[-2]
+      ts = jnp.clip(t[..., None] + jnp.arange(horizon + 1), 0, num_steps - 1)
+      batch["seq_x"] = _take(srl_data["x"], ts, n[..., None], per_block)
+      batch["seq_action"] = _take(srl_data["action"], ts[..., :horizon], n[..., None],
+                                  per_block)
+      batch["seq_valid"] = _take(srl_data["valid"], t, n, per_block)
     return batch
+
+
+def _take(data, t, n, per_block: bool):
+  """data[t, n]; per block, data [D, T, N / D, ...] with t, n [D, b, ...] -> rows
+  [D * b, ...], block-major (each block's gather on its own device)."""
+  if not per_block:
+    return data[t, n]
+  rows = jax.vmap(lambda x, t, n: x[t, n])(data, t, n)
+  return rows.reshape((-1,) + rows.shape[2:])

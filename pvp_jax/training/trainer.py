@@ -43,6 +43,9 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
   privileged_dim: int
   pvp_indices: np.ndarray | None
   student_net: ActorCritic | None
+  # Blocks of contiguous envs a minibatch draws equal shares from: 1 (ppo.shuffle
+  # 'global'), or the mesh's device count ('device'; see minibatches.py).
+  shuffle_blocks: int = 1
   _run_cache: dict = dataclasses.field(default_factory=dict)
 
   # ---- sizes and flags
@@ -119,19 +122,25 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
 
   # ---- init
   def init(self, rng: jax.Array | None = None) -> TrainState:
-    """Fresh state for all seeds; seed i's networks and envs come from split(rng)[i]."""
+    """Fresh state for all seeds; seed i's networks and envs come from split(rng)[i].
+    One program with the state's shardings, so that in a run of several processes each
+    builds the envs of its own devices (every process passes the same rng)."""
     if rng is None:
       rng = jax.random.PRNGKey(int(self.config.seed))
+    rng = np.asarray(rng)
+    shardings = self._state_shardings(jax.eval_shape(self._init_state, rng))
+    return jax.jit(self._init_state, in_shardings=mesh_lib.replicated(self.mesh),
+                   out_shardings=shardings)(rng)
+
+  def _init_state(self, rng) -> TrainState:
     seed_keys = jax.random.split(rng, self.num_seeds)
-    learner = jax.jit(jax.vmap(self._init_learner))(seed_keys)
-    state = TrainState(learner=learner, env_state=self._reset_envs(seed_keys),
-                       iteration=jnp.zeros((), jnp.int32))
-    return jax.device_put(state, self._state_shardings(state))
+    return TrainState(learner=jax.vmap(self._init_learner)(seed_keys),
+                      env_state=self._reset_envs(seed_keys), iteration=jnp.zeros((), jnp.int32))
 
   def _reset_envs(self, seed_keys: jax.Array) -> EnvState:
     env_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 7), self.num_envs))(
         seed_keys).reshape(self.num_seeds * self.num_envs, -1)
-    return jax.jit(self.wrapped_env.reset)(env_keys)
+    return self.wrapped_env.reset(self._constrain_envs(env_keys, axis=0))
 
   def _init_learner(self, rng) -> LearnerState:
     k_net, k_srl, k_student, k_rng = jax.random.split(rng, 4)
@@ -166,6 +175,11 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
   def _constrain_envs(self, tree, axis: int):
     return mesh_lib.constrain_envs(self.mesh, tree, axis)
 
+  def _constrain_blocks(self, tree):
+    """Sample blocks [D, ...] or a minibatch [D * b, ...] of them: one device's share
+    per block, when minibatches are drawn per device."""
+    return self._constrain_envs(tree, axis=0) if self.shuffle_blocks > 1 else tree
+
   # ---- public run
   def run(self, state: TrainState, num_iterations: int,
           donate: bool = False) -> tuple[TrainState, dict]:
@@ -187,7 +201,8 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
       shardings = self._state_shardings(state)
       self._run_cache[key] = jax.jit(
           functools.partial(self._run, num_iterations=num_iterations),
-          in_shardings=(shardings,), out_shardings=(shardings, None),
+          in_shardings=(shardings,),
+          out_shardings=(shardings, mesh_lib.replicated(self.mesh)),  # metrics on every process
           donate_argnums=(0,) if donate else ())
     return self._run_cache[key](state)
 
