@@ -296,7 +296,7 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
   if num_steps < 1:
     raise ConfigError(f"--seconds got {seconds}; allowed: at least one control step "
                       f"(ctrl_dt={ctrl_dt} s)")
-  episode_length = subject.episode_length or num_steps   # None: no time-out in the window
+  episode_length = subject.episode_length or num_steps + 1   # None: no time-out in the window
   clip_lengths = getattr(env, "clip_lengths", None)
   if clip_lengths and "env.episode_length" not in sets:
     episode_length = max(episode_length, max(clip_lengths))   # every clip can end
@@ -348,7 +348,7 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
     result["commands"] = [
         {"command": [float(v) for v in c],
          **_kpi_block({k: runs[k][i] for k in kinds}, kinds, ctrl_dt, tolerances)}
-        for i, c in enumerate(run_commands)]
+        for i, c in enumerate(commands)]
   if record_trajectories:
     result["trajectories"] = {
         kind: {f: np.concatenate([np.asarray(r[f]) for r in rs], axis=1)
