@@ -1,7 +1,7 @@
 """Peer benchmark: MuJoCo Playground's G1 joystick task trained by Brax PPO.
 
     pip install -e ".[peer]"
-    python benchmarks/peer_playground.py --num-envs 8192 [--impl jax|warp] [--steps 5000000]
+    python benchmarks/peer_playground.py --num-envs 8192 [--impl warp|jax] [--steps 5000000]
         [--offline] [--out peer.json]
 
 Why: pvp_jax's throughput claims are relative to the reference stack of the field, run on
@@ -82,8 +82,8 @@ def physics_rate(env, num_envs: int, steps: int) -> tuple[float, float]:
 def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   parser.add_argument("--num-envs", type=int, default=8192, help="Playground's default: 8192")
-  parser.add_argument("--impl", choices=("jax", "warp"), default="jax",
-                      help="Playground's physics backend (MJX-JAX or MuJoCo Warp)")
+  parser.add_argument("--impl", choices=("jax", "warp"), default="warp",
+                      help="Playground's physics backend: MuJoCo Warp (its default) or MJX-JAX")
   parser.add_argument("--steps", type=int, default=5_000_000,
                       help="training env steps, split into --epochs epochs")
   parser.add_argument("--epochs", type=int, default=6, help="training epochs (>= 3)")

@@ -16,7 +16,8 @@
 # Every row is the median of 3 timed calls after two warm-up calls, and training rows are
 # re-timed in turn over 3 rounds (bench --rounds), so a row's place in the process does not
 # favour it. The experiments run their defaults: MuJoCo Warp physics on one GPU.
-# PHYSICS=jax times every plan on MJX-JAX instead.
+# PHYSICS=jax times every plan on MJX-JAX instead, the peer included; PEER_ARGS adds flags
+# of benchmarks/peer_playground.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 plan=${1:-}
@@ -45,8 +46,8 @@ bench() {  # name args...: one `python -m pvp_jax.bench` process, its table into
 }
 peer() {
   echo "=== peer ($(date -u +%FT%TZ))" | tee -a "$results/bench.log"
-  python benchmarks/peer_playground.py --num-envs 8192 --out "$results/peer.json" \
-    ${PEER_ARGS:-} 2>&1 | tee -a "$results/bench.log"
+  python benchmarks/peer_playground.py --num-envs 8192 --impl "${PHYSICS:-warp}" \
+    --out "$results/peer.json" ${PEER_ARGS:-} 2>&1 | tee -a "$results/bench.log"
 }
 
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm,power.limit --format=csv \

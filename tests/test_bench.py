@@ -1,5 +1,5 @@
 """pvp_jax.bench: variants, rows and JSON on the cheap pointmass task (numbers are not
-checked here: performance is measured on the GPU, see docs/benchmarks.md)."""
+checked here: performance is measured on the GPU, see docs/performance.md)."""
 
 import gzip
 import json
@@ -121,16 +121,20 @@ def test_profile_adds_trace_summaries_to_the_rows(tmp_path):
     assert lines and all(0 < line["busy_ms"] <= line["span_ms"] + 1e-6 for line in lines.values())
 
 
-def test_gpu_plans_are_listed_where_users_look():
-  """Every plan of scripts/bench_gpu.sh is in its usage line and in docs/benchmarks.md."""
+def test_suite_plans_are_listed_where_users_look():
+  """Every plan of benchmarks/run.sh is in its header, its error line and
+  docs/performance.md; an unknown plan exits 2 before touching anything."""
   root = pathlib.Path(__file__).resolve().parents[1]
-  script = root / "scripts" / "bench_gpu.sh"
+  script = root / "benchmarks" / "run.sh"
   subprocess.run(["bash", "-n", str(script)], check=True)
   text = script.read_text()
-  plans = re.findall(r"^  ([a-z0-9_]+)\)", text, flags=re.M)
-  usage = re.search(r"unknown plan \$1 \((.*?)\)\"", text, flags=re.S).group(1)
-  listed = set(re.findall(r"[a-z0-9_]+", usage))
-  assert len(plans) > 10 and set(plans) == listed, set(plans) ^ listed
-  doc = (root / "docs" / "benchmarks.md").read_text()
+  body = text[text.index("case \"$plan\" in\n  targets)"):]
+  plans = re.findall(r"^  ([a-z0-9_]+)\)", body, flags=re.M)
+  header = re.findall(r"^#   ([a-z0-9_]+)  ", text, flags=re.M)
+  assert len(plans) >= 7 and plans == header, (plans, header)
+  run = subprocess.run(["bash", str(script), "no_such_plan", "/nonexistent/results"],
+                       capture_output=True, text=True)
+  assert run.returncode == 2 and all(p in run.stderr for p in plans), run.stderr
+  doc = (root / "docs" / "performance.md").read_text()
   missing = [p for p in plans if f"`{p}`" not in doc]
-  assert not missing, f"plans not named in docs/benchmarks.md: {missing}"
+  assert not missing, f"plans not named in docs/performance.md: {missing}"
