@@ -33,7 +33,7 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
-OPSET = 17           # onnxruntime >= 1.11 runs it
+OPSET = 17           # onnxruntime >= 1.12 runs it
 IR_VERSION = 8       # the IR of opset 17: older runtimes on robots read it
 INPUT_NAME, OUTPUT_NAME = "obs", "actions"
 PARITY_ATOL = 1e-5   # onnxruntime vs the float32 JAX actor, relative to max(1, |action|)
