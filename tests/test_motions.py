@@ -16,6 +16,7 @@ from envs.motions import bvh, importers, render
 from envs.motions.clip import (MotionError, check_arrays, clip_from_arrays, load_clip,
                                read_npz, save_clip)
 from envs.motions.kinematics import kinematics, rotations
+from envs.motions.library import library_files
 from envs.motions.resample import concatenate, repeat, resample, reverse
 from envs.motions.validate import validate
 
@@ -175,6 +176,15 @@ def test_export_import_beyondmimic_round_trip(tmp_path):
   np.testing.assert_allclose(back.joint_pos, clip.joint_pos, atol=1e-6)
   np.testing.assert_allclose(back.body_pos_w, clip.body_pos_w, atol=1e-5)
   assert back.meta["source_body_error_mm"] < 0.1
+
+
+def test_oli_exports_to_beyondmimic_in_its_deploy_order(tmp_path):
+  """Oli has no Isaac Lab order: its BeyondMimic file keeps the deploy order."""
+  clip = load_clip(library_files("oli")[0])
+  arrays = read_npz(importers.export_beyondmimic(clip, tmp_path / "oli_bm.npz"))
+  assert tuple(str(n) for n in arrays["joint_names"]) == clip.joint_names
+  back = importers.import_beyondmimic(tmp_path / "oli_bm.npz", "oli", out_fps=clip.fps)
+  np.testing.assert_allclose(back.joint_pos, clip.joint_pos, atol=1e-6)
 
 
 def test_beyondmimic_layout_without_names_needs_joint_order(tmp_path):

@@ -197,9 +197,10 @@ def parser() -> argparse.ArgumentParser:
   s.add_argument("path")
   s.add_argument("--out", required=True)
   s.add_argument("--format", choices=("npz", "beyondmimic", "csv"), default="npz",
-                 help="npz: our full layout; beyondmimic: joints in Isaac Lab's order; "
+                 help="npz: our full layout; beyondmimic: BeyondMimic's npz layout; "
                       "csv: Unitree's retarget CSV")
-  s.add_argument("--joint-order", choices=("deploy", "isaaclab", "urdf"), default="isaaclab")
+  s.add_argument("--joint-order", choices=("deploy", "isaaclab", "urdf"), default=None,
+                 help="beyondmimic's joint order (default: isaaclab for the G1, deploy for Oli)")
   s.set_defaults(run=cmd_export)
   return p
 

@@ -314,11 +314,14 @@ def _body_error(source: MotionClip, clip: MotionClip, robot: str, order: str) ->
 
 
 def export_beyondmimic(clip: MotionClip, path: str | os.PathLike,
-                       joint_order: str = "isaaclab") -> pathlib.Path:
+                       joint_order: str | None = None) -> pathlib.Path:
   """Writes `clip` in BeyondMimic's layout, joints (and bodies, which Isaac Lab numbers
-  by their joints) in `joint_order`, with `joint_names` and `body_names` kept so name-
-  aware readers need no order."""
+  by their joints) in `joint_order` (default: Isaac Lab's where the robot has one, else
+  the deploy order), with `joint_names` and `body_names` kept so name-aware readers need
+  no order."""
   robot = robot_of(clip)
+  if joint_order is None:
+    joint_order = "isaaclab" if "isaaclab" in joint_orders(robot) else "deploy"
   path = pathlib.Path(path)
   if path.suffix != ".npz":
     raise MotionError(f"export_beyondmimic: {str(path)!r} must end in .npz")
