@@ -215,7 +215,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   if primary:
     if resume:
       print(f"[pvp_jax] resumed {workdir} at iteration {start}")
-    (workdir / CONFIG_FILE).write_text(config.to_json_best_effort(indent=2))
+    (workdir / CONFIG_FILE).write_text(run_config(config).to_json_best_effort(indent=2))
     (workdir / RUN_INFO_FILE).write_text(json.dumps({
         "pvp_jax_version": pvp_jax.__version__, "git_commit": git_commit(pathlib.Path(
             __file__).parent), "jax_version": jax.__version__,
@@ -279,6 +279,15 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
       (workdir / DONE_FILE).write_text(f"{iteration}\n")
     distributed.barrier("pvp_jax: DONE written")
   return last
+
+
+def run_config(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+  """The config as config.json keeps it: distributed.process_id, which differs between
+  the processes of one run, unset (a resume takes it from the launch or the scheduler)."""
+  config = copy.deepcopy(config)
+  with config.unlocked():
+    config.distributed.process_id = -1
+  return config
 
 
 def write_policy(workdir: pathlib.Path, trainer, state) -> None:

@@ -239,6 +239,34 @@ def test_validate_names_key_value_and_allowed(key, value, pattern):
     validate(cfg)
 
 
+class _EnvWithoutEpisodeLength:
+  observation_size = {"state": 2, "privileged_state": 3}
+
+
+@pytest.mark.parametrize("key,value,pattern", [
+    ("env.name", "PointMass-Speed", r"'env.name' got 'PointMass-Speed'; allowed: one of .*"
+     r"'PointMass-Velocity'"),
+    ("num_devices", 2, r"'num_devices' got 2; allowed: -1 or 1..1"),
+    ("srl.pvp.privileged_terms", ("no_such_term",),
+     r"'srl.pvp.privileged_terms' got \('no_such_term',\).*available terms"),
+])
+def test_make_trainer_errors_are_config_errors(key, value, pattern):
+  """What only the built env and the devices can tell is a ConfigError too (the CLIs
+  print it as one line)."""
+  cfg = tiny_config("pvp")
+  node = cfg
+  for part in key.split(".")[:-1]:
+    node = node[part]
+  node[key.split(".")[-1]] = value
+  with pytest.raises(ConfigError, match=pattern):
+    make_trainer(cfg)
+
+
+def test_an_env_without_its_own_episode_length_needs_the_key():
+  with pytest.raises(ConfigError, match=r"'env.episode_length' got -1.*allowed: an integer"):
+    make_trainer(tiny_config(), env=_EnvWithoutEpisodeLength())
+
+
 def test_default_config_is_valid_and_has_paper_values():
   cfg = validate(default_config())
   assert (cfg.num_envs, cfg.num_steps, cfg.ppo.num_epochs, cfg.ppo.num_minibatches) == (

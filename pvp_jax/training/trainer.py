@@ -128,9 +128,12 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
     if rng is None:
       rng = jax.random.PRNGKey(int(self.config.seed))
     rng = np.asarray(rng)
-    shardings = self._state_shardings(jax.eval_shape(self._init_state, rng))
-    return jax.jit(self._init_state, in_shardings=mesh_lib.replicated(self.mesh),
-                   out_shardings=shardings)(rng)
+    if "init" not in self._run_cache:
+      shardings = self._state_shardings(jax.eval_shape(self._init_state, rng))
+      self._run_cache["init"] = jax.jit(self._init_state,
+                                        in_shardings=mesh_lib.replicated(self.mesh),
+                                        out_shardings=shardings)
+    return self._run_cache["init"](rng)
 
   def _init_state(self, rng) -> TrainState:
     seed_keys = jax.random.split(rng, self.num_seeds)
