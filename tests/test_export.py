@@ -233,6 +233,28 @@ def test_the_deploy_builder_equals_the_env_observation(oli):
                              np.asarray(oli.env.ctrl_from_action(jnp.asarray(a))), atol=1e-6)
 
 
+def test_a_mimic_policy_exports_with_the_mimic_observation(tmp_path):
+  """One frame of the mimic observation, the reference term last; no velocity fields."""
+  config = train.load_config(str(ROOT / "experiments" / "mimic.py"), {
+      "smoke": True, "num_envs": 2, "network.compute_dtype": "float32",
+      "env.overrides.motions": str(ROOT / "robots" / "oli" / "motions" / "walk.npz")})
+  trainer = make_trainer(config)
+  rng = np.random.default_rng(0)
+  params = jax.tree.map(lambda s: (0.1 * rng.standard_normal(s.shape)).astype(s.dtype),
+                        policy.param_spec(trainer))
+  path = policy.write_policy(tmp_path / policy.POLICY_FILE, trainer, params)
+  exported = export.export_policy(path)
+  size = trainer.env.obs_layout["state"].size
+  assert load_onnx_policy(exported.onnx_path, size, 31).obs_dim == size
+  sidecar = yaml.safe_load(exported.sidecar_path.read_text())
+  ours, cfg = sidecar["pvp_jax"], sidecar["HumanoidRobotCfg"]
+  assert ours["observation"]["terms"][-1] == ["reference", 2 * 31 + 7]
+  assert cfg["size"] == {"actions_size": 31, "observations_size": size, "obs_history_length": 1}
+  assert "max_vx" not in cfg["control"] and "gait" not in ours and "commands" not in (
+      cfg["normalization"]["obs_scales"])
+  assert exported.max_abs_diff <= export.PARITY_ATOL
+
+
 # --------------------------------------------------------------------- evaluator
 
 
