@@ -306,6 +306,7 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
     from envs.motions import render  # noqa: PLC0415
     from pvp_jax import eval_video  # noqa: PLC0415
     render.check_video_args(video, eval_video.WIDTH, eval_video.HEIGHT, eval_video.FPS)
+    render.gl_backend()   # a machine that cannot render fails before the runs, not after
   envs_by_kind = {"mjx": env}
   if "reference" in kinds:
     envs_by_kind["reference"] = reference_env_class(type(env))(

@@ -19,8 +19,9 @@ plus a `pvp_jax` section: env, control period, the observation's terms, the ONNX
 the gait clock if the observation has it. docs/deploy.md describes the fields.
 
 Why not a converter (jax2onnx): its graph of this MLP is as clean, but it pins an older
-orbax-checkpoint than pvp_jax's and brings several unrelated packages; the graph here is
-six node types built with `onnx.helper`, and the parity check guards it.
+orbax-checkpoint than pvp_jax's and brings several unrelated packages; the graph here
+is four node types (Sub, Div, Gemm, Elu) built with `onnx.helper`, and the parity check
+guards it.
 """
 
 from __future__ import annotations
