@@ -127,7 +127,8 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
     builds the envs of its own devices (every process passes the same rng)."""
     if rng is None:
       rng = jax.random.PRNGKey(int(self.config.seed))
-    rng = np.asarray(rng)
+    if not isinstance(rng, jax.core.Tracer):   # traced by jax.eval_shape (policy files)
+      rng = np.asarray(rng)
     if "init" not in self._run_cache:
       shardings = self._state_shardings(jax.eval_shape(self._init_state, rng))
       self._run_cache["init"] = jax.jit(self._init_state,
