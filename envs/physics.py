@@ -33,7 +33,7 @@ PHYSICS_MATMUL_PRECISIONS = ("default", "high", "highest", "tensorfloat32", "flo
 
 def default_physics_config() -> dict:
   """MuJoCo solver settings applied to the robot model (the speed levers of
-  docs/benchmarks.md); None keeps the robot file's value."""
+  docs/performance.md); None keeps the robot file's value."""
   return dict(iterations=ml_collections.config_dict.placeholder(int),
               ls_iterations=ml_collections.config_dict.placeholder(int),
               cone="pyramidal", jacobian="auto", impl="jax",
@@ -80,9 +80,9 @@ def warp_installed() -> bool:
 
 
 def resolve_impl(name: str, backend: str, warp: bool, num_devices: int = 1) -> str:
-  """physics.impl -> 'jax' or 'warp'. 'auto' is MuJoCo Warp on one GPU (Oli training
-  2.8x, G1 4.9x MJX-JAX's env steps/s, docs/benchmarks.md) and MJX-JAX elsewhere: on a
-  CPU Warp matches it but runs 10x slower, and over several devices Warp's contact pool
+  """physics.impl -> 'jax' or 'warp'. 'auto' is MuJoCo Warp on one GPU (several times
+  MJX-JAX's training throughput there, docs/performance.md) and MJX-JAX elsewhere: on a
+  CPU Warp is much slower, and over several devices Warp's contact pool
   (one array for the whole batch) does not shard (the trainer passes its device count).
   A GPU without warp-lang falls back with a notice (warp-lang is a dependency, so that
   is a broken install)."""
@@ -99,8 +99,7 @@ def resolve_impl(name: str, backend: str, warp: bool, num_devices: int = 1) -> s
 
 def resolve_jacobian(name: str, backend: str) -> mujoco.mjtJacobian:
   """physics.jacobian -> MuJoCo's enum. 'auto' is MuJoCo's choice (dense below 60 DoF)
-  except on XLA:CPU, where sparse is faster (16 Oli envs: 2,141 vs 1,707 env steps/s)
-  and avoids a deadlock: with dense, jaxlib 0.10's batched LAPACK Cholesky (mass matrix
+  except on XLA:CPU, where sparse is faster and avoids a deadlock: with dense, jaxlib 0.10's batched LAPACK Cholesky (mass matrix
   and solver Hessian factorised concurrently) blocks every CPU pool thread from 64 envs."""
   if name == "auto" and backend == "cpu":
     return mujoco.mjtJacobian.mjJAC_SPARSE

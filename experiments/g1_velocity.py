@@ -2,12 +2,10 @@
 
     python -m pvp_jax.train --config experiments/g1_velocity.py --config.srl.method=pvp
 
-The recipe that walks (docs/benchmarks.md, 2026-12-20): PPO + PvP on MuJoCo Warp with a
-fall cost, the posture penalty on the joints a gait leaves still, and the gait reward. Two
-of three seeds of 8192 envs walked after about 400M env steps (about 20 min on an H200;
-the third was stopped at 181M): 8 and 7 of 16 deterministic envs covered more than 1 m in
-10 s, none fell, and both policies passed the 1 kHz MuJoCo check. The robot-file defaults
-(the deviation penalty on all 29 joints, no fall cost, no gait reward) stood still.
+The recipe that walks (docs/envs.md, docs/evaluation.md): PPO + PvP on MuJoCo Warp with
+a fall cost, the posture penalty on the joints a gait leaves still, and the gait reward.
+The robot-file defaults (the deviation penalty on all 29 joints, no fall cost, no gait
+reward) stand still.
 """
 
 import envs
@@ -21,9 +19,8 @@ def get_config():
   c.env.overrides = envs.default_config(c.env.name)
   c.env.episode_length = 1000   # 20 s at 50 Hz
   c.num_envs = 8192             # Playground's G1 batch
-  # MuJoCo Warp on a GPU (4.9x MJX-JAX's training throughput for G1 at 8192 envs, H200;
-  # one GPU per run: its contact pool is one array), MJX-JAX on a CPU, where Warp runs
-  # 10x slower. --config.env.overrides.physics.impl=jax (or warp) fixes the backend.
+  # MuJoCo Warp on a GPU (several times MJX-JAX's training throughput there; one GPU per
+  # run: its contact pool is one array), MJX-JAX on a CPU, where Warp is much slower. --config.env.overrides.physics.impl=jax (or warp) fixes the backend.
   c.env.overrides.physics.impl = "auto"
   reward = c.env.overrides.reward
   reward.scales.termination = -200.0   # a fall costs 4 s of full tracking reward

@@ -24,8 +24,8 @@ Params = Any
 def aligned_dot_general(align: int):
   """`nn.Dense(dot_general=...)` whose contracting dimension is zero-padded to a
   multiple of `align` in both operands (None, flax's plain matmul, for align 1): the
-  same product, but GPU GEMM kernels get 16-byte-aligned rows (on the H200 an input of
-  518 floats ran its first-layer GEMMs with cuBLAS's slow `align1` kernels). The kernel
+  same product, but GPU GEMM kernels get 16-byte-aligned rows (an odd-sized input ran its
+  first-layer GEMMs with cuBLAS's slow `align1` kernels). The kernel
   parameter keeps its shape."""
   if align <= 1:
     return None

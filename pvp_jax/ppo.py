@@ -83,8 +83,8 @@ def adaptive_lr(lr: jax.Array, kl: jax.Array, desired_kl: float, factor: float,
 
 def make_optimizer(learning_rate: float, max_grad_norm: float | None):
   """Adam (optionally after global-norm clipping) with the lr as an injected
-  hyperparameter, so the adaptive schedule can set it inside the jit. Per leaf: on one
-  flat vector (`optax.flatten`) it was 10-20% slower on the CPU (docs/benchmarks.md)."""
+  hyperparameter, so the adaptive schedule can set it inside the jit. Per leaf: one flat
+  vector (`optax.flatten`) was slower on the CPU."""
   def build(learning_rate):
     adam = optax.adam(learning_rate)
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), adam) if max_grad_norm else adam

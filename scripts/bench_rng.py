@@ -2,8 +2,8 @@
 step's SPR inputs (6 x 32,768 rows of Oli's 520-wide encoder input), alone and feeding the
 encoder's first layer, per PRNG implementation: Threefry (JAX's partitionable default, one
 hash per 32-bit word), Threefry's original mode (both words of a hash) and rbg. Medians of
-timed calls after warm-up. The trainer keeps the default: on an H100 (2026-12-21) neither
-other mode made the noise that feeds the first layer cheaper in float32.
+timed calls after warm-up. The trainer keeps the default: neither other mode made the
+noise that feeds the first layer cheaper in float32 (docs/performance.md).
 
   python scripts/bench_rng.py [--rows 196608] [--dim 520] [--repeats 20]
 """

@@ -73,7 +73,7 @@ def test_method_defaults_smoke_and_cpu_fallback():
 
 
 def test_g1_experiment_holds_the_walking_recipe():
-  """The recipe a walking G1 policy was trained with (docs/benchmarks.md, 2026-12-20)."""
+  """The recipe a walking G1 policy was trained with (docs/envs.md)."""
   import envs
   from envs import velocity
   from robots import g1

@@ -516,7 +516,7 @@ def test_mjx_zero_action_rollout_matches_mujoco_c(oli):
 
 
 def test_physics_options_reach_the_model():
-  """The speed levers of docs/benchmarks.md end up in the MuJoCo model MJX is built from."""
+  """The speed levers of docs/performance.md end up in the MuJoCo model MJX is built from."""
   fast = envs.make(OLI, sim_dt=0.005, physics=dict(iterations=4, ls_iterations=8,
                                                    cone="elliptic", self_collisions=False))
   m = fast.mj_model

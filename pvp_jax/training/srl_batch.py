@@ -67,7 +67,7 @@ class SRLBatch:
     """How many samples of a minibatch the SRL loss sees (data proportion p): p B rounded
     to a multiple of SRL_ROW_ALIGN where the minibatch has that many. The rows are the
     contracting dimension of the SRL layers' weight gradients, and GPU GEMMs slow down
-    when it is not a multiple of their tile (docs/benchmarks.md)."""
+    when it is not a multiple of their tile (docs/performance.md)."""
     p = float(self.config.srl.data_proportion)
     if p >= 1.0 or minibatch_size < SRL_ROW_ALIGN:
       return max(1, round(p * minibatch_size))
