@@ -62,6 +62,11 @@ def _label(image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
   return np.asarray(picture)
 
 
+def check_video_path(out_path: str | os.PathLike) -> pathlib.Path:
+  """Fails fast on a video this module could not write (e.g. not an .mp4)."""
+  return render.check_video_args(out_path, WIDTH, HEIGHT, FPS)
+
+
 def render_segments(model: mujoco.MjModel, segments: Sequence[Segment], ctrl_dt: float,
                     out_path: str | os.PathLike, width: int = WIDTH, height: int = HEIGHT,
                     fps: float = FPS) -> pathlib.Path:

@@ -289,6 +289,10 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
     raise ConfigError(f"--physics {physics}: the policy's env {name!r} has no "
                       "MuJoCo physics to replace (needs a humanoid task, envs/humanoid.py); "
                       "allowed for it: --physics mjx")
+  for flag, asked in (("--video", video is not None), ("--trajectories", record_trajectories)):
+    if asked and not isinstance(env, HumanoidEnv):
+      raise ConfigError(f"{flag}: the env {name!r} has no MuJoCo state to record or render; "
+                        "allowed for the humanoid tasks (envs/humanoid.py)")
   held = commands is not None and len(commands) > 0
   if held:
     check_commands(env, name, commands)
@@ -305,7 +309,7 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
   if video is not None:
     from envs.motions import render  # noqa: PLC0415
     from pvp_jax import eval_video  # noqa: PLC0415
-    render.check_video_args(video, eval_video.WIDTH, eval_video.HEIGHT, eval_video.FPS)
+    eval_video.check_video_path(video)
     render.gl_backend()   # a machine that cannot render fails before the runs, not after
   envs_by_kind = {"mjx": env}
   if "reference" in kinds:
@@ -514,6 +518,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.policy is not None and args.env is not None:
       raise ConfigError(f"--env {args.env} with --policy: a policy file names its env; "
                         "allowed with --onnx only")
+    if args.video is not None:   # a bad file name fails before any env is built
+      from pvp_jax import eval_video  # noqa: PLC0415
+      eval_video.check_video_path(args.video)
     if args.physics != "mjx" and args.keep_randomization:
       raise ConfigError(f"--keep-randomization with --physics {args.physics}: the MuJoCo C "
                         "reference runs the nominal model; allowed with --physics mjx only")

@@ -344,6 +344,9 @@ def test_bad_onnx_files_are_refused_saying_what_the_env_expects(pointmass, tmp_p
       (["--onnx", good, "--env", "Nope"], r"--env 'Nope': unknown task; allowed: one of"),
       (["--policy", good.with_suffix(".msgpack"), "--env", POINTMASS], r"--env .* with --policy"),
       (["--onnx", good, *run, "--command", "0.3,0"], r"--command '0.3,0': expected VX,VY,WZ"),
+      (["--onnx", good, *run, "--video", tmp_path / "v.mp4"], r"--video: the env "
+                                                            r"'PointMass-Velocity' has no MuJoCo"),
+      (["--onnx", good, *run, "--video", tmp_path / "v.gif"], r"v.gif.* must end in .mp4"),
       (["--onnx", good, *run, "--command", "0.3,0,0"], r"--command: the env 'PointMass-Velocity' "
                                                       r"draws no \(vx, vy, yaw rate\)")]:
     line = _cli_error(capsys, evaluate.main, [str(a) for a in argv])
