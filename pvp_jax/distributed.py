@@ -74,6 +74,10 @@ def initialize(d: ml_collections.ConfigDict) -> bool:
                       f"coordinator {d.coordinator or '(from the scheduler)'} within "
                       f"distributed.initialization_timeout={d.initialization_timeout} s: "
                       f"{type(e).__name__}: {first_line(e)}") from e
+  # The first collective connects the processes' CPU collectives (gloo), and it waits
+  # 30 s for its peers only: now all of them are here, while building the env and
+  # compiling may later hold one back for longer.
+  barrier("pvp_jax: processes joined")
   return jax.process_count() > 1
 
 
