@@ -2,8 +2,9 @@
 (jax.distributed on 127.0.0.1, gloo collectives) train as one process on the same two
 devices does, resume from their shared checkpoints, and a process that dies ends the
 other with one line instead of a hang; a checkpoint resumes with its own process count
-only; device-local minibatch shuffling changes which samples a minibatch holds and
-nothing else."""
+only; device-local minibatches cover the rollout and gather the SRL inputs as by
+rollout index (the 2-device comparison is test_training's
+test_two_devices_match_one_device)."""
 
 import json
 import math
@@ -13,7 +14,6 @@ import signal
 import socket
 import subprocess
 import sys
-import textwrap
 import time
 import types
 
@@ -95,24 +95,26 @@ def test_two_processes_train_as_one_resume_and_stop_when_one_dies(tmp_path):
   one, two = tmp_path / "one", tmp_path / "two"
   reference = _launch(one, open(tmp_path / "one.0.log", "w"), "--config.num_iterations=4",
                       devices=2)
-  _wait(_two_processes(two, tmp_path, "first", "--config.num_iterations=2"), tmp_path, "first")
-  assert train.is_finished(two) and (two / "checkpoints" / "2").is_dir()
-  assert (two / "policy.msgpack").is_file()
-  assert json.loads((two / "run_info.json").read_text())["num_processes"] == 2
-  (two / train.DONE_FILE).unlink()
-  # Resumed with more iterations than it will live: process 1 dies after iteration 5.
-  procs = _two_processes(two, tmp_path, "resumed", "--config.num_iterations=100000",
-                         f"--resume={two}", "--config.distributed.heartbeat_timeout=10")
+  procs = [reference]
   try:
+    _wait(_two_processes(two, tmp_path, "first", "--config.num_iterations=2"), tmp_path,
+          "first")
+    assert train.is_finished(two) and (two / "checkpoints" / "2").is_dir()
+    assert (two / "policy.msgpack").is_file()
+    assert json.loads((two / "run_info.json").read_text())["num_processes"] == 2
+    (two / train.DONE_FILE).unlink()
+    # Resumed with more iterations than it will live: process 1 dies after iteration 5.
+    procs += _two_processes(two, tmp_path, "resumed", "--config.num_iterations=100000",
+                            f"--resume={two}", "--config.distributed.heartbeat_timeout=10")
     _wait([reference], tmp_path, "one")
     deadline = time.monotonic() + TIMEOUT
     while len(_records(two)) < 6:
-      assert procs[0].poll() is None, (tmp_path / "resumed.0.log").read_text()[-3000:]
+      assert procs[1].poll() is None, (tmp_path / "resumed.0.log").read_text()[-3000:]
       assert time.monotonic() < deadline, "the resumed run logs no iterations"
       time.sleep(0.1)
-    procs[1].send_signal(signal.SIGKILL)
+    procs[2].send_signal(signal.SIGKILL)
     killed = time.monotonic()
-    procs[0].wait(timeout=60)
+    procs[1].wait(timeout=60)
     took = time.monotonic() - killed
   finally:
     for proc in procs:
@@ -126,7 +128,7 @@ def test_two_processes_train_as_one_resume_and_stop_when_one_dies(tmp_path):
   for a, b in zip(expected, got):
     differ = {k: (a[k], b[k]) for k in a if k != "perf/env_steps_per_s" and not _same(a[k], b[k])}
     assert not differ, (a["iteration"], differ)
-  assert procs[0].returncode == train.PEER_FAILURE_EXIT_CODE, log[-3000:]
+  assert procs[1].returncode == train.PEER_FAILURE_EXIT_CODE, log[-3000:]
   last = log.strip().splitlines()[-1]
   assert last.startswith("python -m pvp_jax.train: error: process 0 of 2: a computation with "
                          "the other processes failed; another process probably stopped"), last
@@ -210,72 +212,3 @@ def test_srl_batches_per_block_equal_those_by_rollout_index(method):
   assert set(per_block) == set(by_index)
   for a, b in zip(jax.tree.leaves(per_block), jax.tree.leaves(by_index)):
     np.testing.assert_array_equal(a, b)
-
-
-DEVICE_SHUFFLE_SCRIPT = textwrap.dedent("""
-    import dataclasses, os, re, sys
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
-    os.environ["JAX_PLATFORMS"] = "cpu"
-    import tempfile
-    import jax, numpy as np
-    # the compiled update's text is read from the persistent cache, not compiled again
-    jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp())
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
-    from pvp_jax.config import tiny_config
-    from pvp_jax.training import make_trainer
-    assert len(jax.devices()) == 2, jax.devices()
-
-    def trainer(shuffle, num_devices, method):
-      cfg = tiny_config(method, num_envs=8, num_steps=8)
-      cfg.normalize_observations = True
-      cfg.ppo.lr_schedule = "fixed"
-      cfg.network.compute_dtype = "float32"   # 1 and 2 devices agree to f32 rounding
-      cfg.ppo.shuffle, cfg.num_devices = shuffle, num_devices
-      return make_trainer(cfg)
-
-    def train(t):
-      state, metrics = t.run(t.init(), 2)
-      gathers = len(re.findall(r"all-gather(?:-start)?\\(", t._run_cache[(2, False)].lower(
-          t.init()).compile().as_text()))
-      return jax.device_get(state.learner), jax.device_get(metrics), gathers
-
-    method = sys.argv[1]
-    from pvp_jax.config import ConfigError
-    for key, value, message in (("num_envs", 5, "'num_envs' got 5; allowed: a multiple of"),
-                                ("ppo.num_minibatches", 64, "'ppo.num_minibatches' got 64")):
-      cfg = tiny_config(method, num_envs=8, num_steps=8)
-      cfg.ppo.shuffle = "device"
-      node = cfg.ppo if key.startswith("ppo.") else cfg
-      node[key.split(".")[-1]] = value
-      try:
-        make_trainer(cfg)
-        raise AssertionError(key)
-      except ConfigError as e:
-        assert message in str(e), e
-    local = trainer("device", 2, method)
-    assert local.shuffle_blocks == 2
-    l2, m2, gathers_local = train(local)
-    # One device drawing the same per-block minibatches: the same numbers.
-    one = trainer("device", 1, method)
-    assert one.shuffle_blocks == 1
-    l1, m1, _ = train(dataclasses.replace(one, shuffle_blocks=2, _run_cache={}))
-    for a, b in zip(jax.tree.leaves(l1), jax.tree.leaves(l2)):
-      np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-5)
-    for key in m1:
-      np.testing.assert_allclose(m1[key], m2[key], rtol=2e-3, atol=2e-5, err_msg=key)
-    # The global shuffle of the same run: other minibatches, more gathers between devices.
-    lg, mg, gathers_global = train(trainer("global", 2, method))
-    assert not np.allclose(lg.params["log_std"], l2.params["log_std"], rtol=1e-6, atol=0)
-    np.testing.assert_array_equal(mg["reward/raw_mean"][:, 0], m2["reward/raw_mean"][:, 0])
-    assert gathers_local < gathers_global, (gathers_local, gathers_global)
-    print("DEVICE_SHUFFLE_OK", gathers_local, gathers_global)
-""")
-
-
-def test_device_local_shuffling_changes_only_the_minibatches():
-  """On 2 fake CPU devices, ppo.shuffle='device' computes what one device computes with
-  the same per-block minibatches (so only the draw of the minibatches changes), and
-  its compiled update gathers less between the devices than the global shuffle's."""
-  result = subprocess.run([sys.executable, "-c", DEVICE_SHUFFLE_SCRIPT, "pvp"], cwd=REPO_ROOT,
-                          env=_env(2), capture_output=True, text=True, timeout=TIMEOUT)
-  assert "DEVICE_SHUFFLE_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]

@@ -175,43 +175,92 @@ def test_ppo_and_pvp_learn_pointmass_with_two_seeds():
 
 
 DATA_PARALLEL_SCRIPT = textwrap.dedent("""
-    import os, sys
+    import dataclasses, os, re, sys, tempfile
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
     os.environ["JAX_PLATFORMS"] = "cpu"
     import jax, numpy as np
-    from pvp_jax.config import tiny_config
+    # the compiled programs' text is read from the persistent cache, not compiled again
+    jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp())
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    from pvp_jax.config import ConfigError, tiny_config
     from pvp_jax.training import make_trainer
     assert len(jax.devices()) == 2, jax.devices()
-    results = []
-    for num_devices in (1, 2):
-      cfg = tiny_config(sys.argv[1], num_envs=8, num_steps=8, num_seeds=2)
+    method = sys.argv[1]
+
+    def config(num_devices, shuffle="global", num_seeds=2):
+      cfg = tiny_config(method, num_envs=8, num_steps=8, num_seeds=num_seeds)
       cfg.normalize_observations = True
       cfg.ppo.lr_schedule = "fixed"  # the adaptive rule's thresholds could amplify ulps
       # bf16 rounds each device's weight gradients before their sum, so 1 and 2 devices
       # would agree to bf16's precision only; the split itself is checked in float32
       cfg.network.compute_dtype = "float32"
-      cfg.num_devices = num_devices
-      trainer = make_trainer(cfg)
+      cfg.num_devices, cfg.ppo.shuffle = num_devices, shuffle
+      return cfg
+
+    def train(trainer, count_gathers=False):
       state, metrics = trainer.run(trainer.init(), 2)
       devices = state.env_state.obs["state"].sharding.device_set
-      assert len(devices) == num_devices, (num_devices, devices)
-      results.append(jax.device_get((state.learner, metrics)))
-    (l1, m1), (l2, m2) = results
-    for a, b in zip(jax.tree.leaves(l1), jax.tree.leaves(l2)):
-      np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-5)
-    for key in m1:
-      np.testing.assert_allclose(m1[key], m2[key], rtol=2e-3, atol=2e-5, err_msg=key)
+      assert len(devices) == len(trainer.mesh.devices.flat), devices
+      gathers = None
+      if count_gathers:   # all-gathers in the compiled program
+        text = trainer._run_cache[(2, False)].lower(trainer.init()).compile().as_text()
+        gathers = len(re.findall(r"all-gather(?:-start)?\\(", text))
+      return jax.device_get((state.learner, metrics)), gathers
+
+    def assert_close(a, b):
+      (l1, m1), (l2, m2) = a, b
+      for x, y in zip(jax.tree.leaves(l1), jax.tree.leaves(l2)):
+        np.testing.assert_allclose(x, y, rtol=2e-3, atol=2e-5)
+      for key in m1:
+        np.testing.assert_allclose(m1[key], m2[key], rtol=2e-3, atol=2e-5, err_msg=key)
+
+    one, _ = train(make_trainer(config(1)))
+    two, _ = train(make_trainer(config(2)))
+    assert_close(one, two)
     print("DATA_PARALLEL_OK")
+    if method != "pvp":
+      sys.exit(0)
+    # Device-local minibatches (ppo.shuffle='device'): one device drawing the same
+    # per-device minibatches computes the same numbers, so only the draw changes; the
+    # compiled update gathers less between the devices. One seed: with as many seeds as
+    # devices XLA also splits the seed axis of the parameters, which adds gathers to both.
+    two, gathers_global = train(make_trainer(config(2, "global", num_seeds=1)), True)
+    local = make_trainer(config(2, "device", num_seeds=1))
+    assert local.shuffle_blocks == 2
+    two_local, gathers_local = train(local, True)
+    one_local, _ = train(dataclasses.replace(make_trainer(config(1, "device", num_seeds=1)),
+                                             shuffle_blocks=2, _run_cache={}))
+    assert_close(one_local, two_local)
+    assert not np.allclose(two[0].params["log_std"], two_local[0].params["log_std"],
+                           rtol=1e-6, atol=0)
+    np.testing.assert_array_equal(two[1]["reward/raw_mean"][:, 0],
+                                  two_local[1]["reward/raw_mean"][:, 0])   # same 1st rollout
+    assert gathers_local < gathers_global, (gathers_local, gathers_global)
+    for key, value, message in (("num_envs", 5, "'num_envs' got 5; allowed: a multiple of"),
+                                ("ppo.num_minibatches", 64, "'ppo.num_minibatches' got 64")):
+      cfg = config(2, "device", num_seeds=1)
+      (cfg.ppo if key.startswith("ppo.") else cfg)[key.split(".")[-1]] = value
+      try:
+        make_trainer(cfg)
+        raise AssertionError(key)
+      except ConfigError as e:
+        assert message in str(e), e
+    print("DEVICE_SHUFFLE_OK", gathers_local, gathers_global)
 """)
 
 
 @pytest.mark.parametrize("method", ["pvp", "spr"])  # SPR: random draws in the SRL loss
 def test_two_devices_match_one_device(method):
+  """2 fake CPU devices compute what 1 does; for PvP also with ppo.shuffle='device',
+  which changes only which samples a minibatch holds (a device draws its share from its
+  own envs) and compiles to fewer gathers between the devices."""
   env = dict(os.environ)
   env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
   result = subprocess.run([sys.executable, "-c", DATA_PARALLEL_SCRIPT, method], cwd=REPO_ROOT,
                           env=env, capture_output=True, text=True, timeout=900)
   assert "DATA_PARALLEL_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
+  if method == "pvp":
+    assert "DEVICE_SHUFFLE_OK" in result.stdout, result.stdout[-3000:] + result.stderr[-3000:]
 
 
 @pytest.mark.parametrize("key,value,pattern", [
