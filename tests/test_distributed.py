@@ -105,6 +105,7 @@ def test_two_processes_train_as_one_resume_and_stop_when_one_dies(tmp_path):
     (two / train.DONE_FILE).unlink()
     # Resumed with more iterations than it will live: process 1 dies after iteration 5.
     procs += _two_processes(two, tmp_path, "resumed", "--config.num_iterations=100000",
+                            "--config.checkpoint.every=100000",   # dies between collectives
                             f"--resume={two}", "--config.distributed.heartbeat_timeout=10")
     _wait([reference], tmp_path, "one")
     deadline = time.monotonic() + TIMEOUT

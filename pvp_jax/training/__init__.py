@@ -18,7 +18,8 @@ models). Data parallel over devices: mesh.py.
 
 from pvp_jax.training.env_wrappers import FinalObsWrapper, physics_impl, wrap_env
 from pvp_jax.training.factory import make_trainer
-from pvp_jax.training.srl_batch import SRL_ROW_ALIGN, _encoder_inputs, shared_input_keys
+from pvp_jax.training.srl_batch import SRL_ROW_ALIGN, shared_input_keys
+from pvp_jax.training.srl_batch import _encoder_inputs  # noqa: F401 (tests build SRL batches)
 from pvp_jax.training.state import LearnerState, TrainState
 from pvp_jax.training.trainer import Trainer
 
