@@ -145,8 +145,10 @@ def apply_physics_options(mj_model: mujoco.MjModel, cfg: ml_collections.ConfigDi
 
 
 def put_model(mj_model: mujoco.MjModel, impl: str) -> mjx.Model:
-  """The MJX model on the resolved backend ('jax' or 'warp')."""
-  sys = mjx.put_model(mj_model, impl=impl)
+  """The MJX model on the resolved backend ('jax' or 'warp'), on this process's first
+  device: MJX's default, `jax.devices()[0]`, belongs to process 0 in a run of several
+  processes, and the others cannot address it."""
+  sys = mjx.put_model(mj_model, device=jax.local_devices()[0], impl=impl)
   if impl == "warp":
     # MuJoCo Warp printf's from the GPU, per env and substep, whenever a solver cap
     # or a buffer is hit; the fast physics hits its caps by design, and buffer
@@ -197,13 +199,14 @@ def put_data(m: mujoco.MjModel, d: mujoco.MjData, cfg: ml_collections.ConfigDict
   sizes its buffers for the batch, and they must hold the contacts and constraint rows
   of `d` (the stand pose)."""
   if cfg.physics.impl == "jax":
-    return mjx.put_data(m, d, impl="jax")
+    return mjx.put_data(m, d, device=jax.local_devices()[0], impl="jax")
   contacts, rows = warp_buffer_sizes(m, cfg)
   check(contacts >= d.ncon, "physics.warp_contacts_per_env", contacts,
         f">= {d.ncon} (the stand pose's contacts)")
   check(rows >= d.nefc, "physics.warp_constraints_per_env", rows,
         f">= {d.nefc} (the stand pose's constraint rows)")
-  return mjx.put_data(m, d, impl="warp", naconmax=contacts * num_envs, njmax=rows)
+  return mjx.put_data(m, d, device=jax.local_devices()[0], impl="warp",
+                      naconmax=contacts * num_envs, njmax=rows)
 
 
 def buffer_overflow(data: mjx.Data) -> jax.Array:
