@@ -23,8 +23,8 @@ all rows ran (the compiled programs stay alive), and each reports the median of 
 a row's place in the process order then no longer favours it.
 `--profile DIR` traces one more call of every update-only and training row with the
 JAX profiler and adds the trace's summary to the row (busy time and top events per
-trace line; on a GPU: per stream and per XLA op), so a device call brings back where
-the time goes without the trace files.
+trace line; on a GPU: per stream and per XLA op), so the JSON says where the time goes
+without the trace files.
 """
 
 from __future__ import annotations
