@@ -156,20 +156,20 @@ def _peak_memory_gb() -> float | None:
   return None if peak is None else peak / 2**30
 
 
-def _scan_rate(step: Callable[[Any, jax.Array], Any], carry, ready: Callable[[Any], Any],
+def _scan_rate(step: Callable[[Any, jax.Array], Any], state, ready: Callable[[Any], Any],
                num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
-  """(env steps/s, compile s) of `steps` env steps `carry = step(carry, key)` in one jitted
-  scan, each timed call going on from the last one's carry."""
+  """(env steps/s, compile s) of `steps` env steps `state = step(state, key)` in one jitted
+  scan, each timed call going on from the last one's state."""
   @jax.jit
   def run(c, key):
     return jax.lax.scan(lambda c, k: (step(c, k), None), c, jax.random.split(key, steps))[0]
 
-  box = {"carry": carry, "key": jax.random.PRNGKey(1)}
+  box = {"state": state, "key": jax.random.PRNGKey(1)}
 
   def call():
     box["key"], key = jax.random.split(box["key"])
-    box["carry"] = run(box["carry"], key)
-    jax.block_until_ready(ready(box["carry"]))
+    box["state"] = run(box["state"], key)
+    jax.block_until_ready(ready(box["state"]))
   compile_s, median = _timed(call, repeats)
   return num_envs * steps / median, compile_s
 
