@@ -1,8 +1,8 @@
 """Videos of evaluation episodes: one env's trajectory per held command (or the whole run),
 rendered headless with the motion library's renderer (envs/motions/render.py: EGL or
 OSMesa, a camera following the base), with the command (green) and the base's velocity
-(orange) drawn as arrows on the floor and written out, or the reference motion as a translucent ghost for motion
-imitation.
+(orange) drawn as arrows on the floor, or, for motion imitation, the reference motion as
+a translucent ghost.
 """
 
 from __future__ import annotations
