@@ -291,11 +291,17 @@ def run_config(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
 
 def write_policy(workdir: pathlib.Path, trainer, state) -> None:
-  """policy.msgpack of seed 0, written by process 0 (the learner is replicated: every
-  process holds all of it)."""
+  """policy.msgpack of seed 0 and, with several seeds, policy_seed<k>.msgpack of each
+  other seed (seeds learn at different speeds; each can be evaluated or exported).
+  Written by process 0: the learner is replicated, so every process holds all of it."""
   if distributed.is_primary():
-    save_policy(workdir / POLICY_FILE, trainer,
-                state.replace(learner=jax.device_get(state.learner)), seed=0)
+    state = state.replace(learner=jax.device_get(state.learner))
+    for seed in range(trainer.num_seeds):
+      save_policy(workdir / policy_file(seed), trainer, state, seed=seed)
+
+
+def policy_file(seed: int) -> str:
+  return POLICY_FILE if seed == 0 else POLICY_FILE.replace(".msgpack", f"_seed{seed}.msgpack")
 
 
 def compilation_cache_folder(path: str | None) -> str | None:

@@ -93,6 +93,24 @@ def test_g1_experiment_holds_the_walking_recipe():
   assert (default.physics.impl, default.reward.scales.feet_phase) == ("jax", 0.0)
 
 
+def test_oli_deploy_recipe_frees_the_joints_of_lateral_steps():
+  """experiments/velocity_deploy.py, the shipped Oli policy's recipe (its docstring)."""
+  from envs import velocity
+  from robots import oli
+  deploy = train.load_config_file(str(ROOT / "experiments" / "velocity_deploy.py"))
+  paper = train.load_config_file(str(ROOT / "experiments" / "velocity.py"))
+  env = deploy.env.overrides
+  velocity.validate_config(env, oli.SPEC, has_velocity_limits=True)
+  penalised = velocity.joint_pattern_matches(env.reward.joint_deviation_joints,
+                                             oli.SPEC.joint_names).any(axis=0)
+  free = {n for n, p in zip(oli.SPEC.joint_names, penalised) if not p}
+  assert free == {f"{side}_{j}_joint" for side in ("left", "right")
+                  for j in ("hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")}
+  assert env.reward.tracking_lin_vel_sigma < paper.env.overrides.reward.tracking_lin_vel_sigma
+  assert env.command.lin_vel_y == (-0.4, 0.4)
+  assert env.physics == paper.env.overrides.physics   # the rest is the velocity experiment
+
+
 def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   config = _tiny(num_iterations=4)
   full, part = tmp_path / "full", tmp_path / "part"
@@ -267,6 +285,9 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert points == ["srl.coef=0.1", "srl.coef=0.5"]
   records = read_metrics(tmp_path / "srl.coef=0.1")
   assert sorted({r["seed"] for r in records}) == [0, 1]
+  from pvp_jax.policy import load_policy   # each seed's policy, seed 0 as policy.msgpack
+  assert [load_policy(tmp_path / "srl.coef=0.1" / f).metadata["seed"]
+          for f in ("policy.msgpack", "policy_seed1.msgpack")] == [0, 1]
   assert json.loads((tmp_path / "srl.coef=0.5" / "config.json").read_text())["srl"]["coef"] == 0.5
   assert sweep.main(args) == 0
   assert capsys.readouterr().out.count("finished, skipped") == 2
