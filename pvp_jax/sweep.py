@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import ast
 import itertools
+import math
 import os
 import pathlib
 import signal
@@ -68,28 +69,37 @@ def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
   return [f"--config={config_path}"] + [f"--config.{k}={v}" for k, v in overrides.items()]
 
 
-def _checked_points(args: argparse.Namespace):
-  """(points, their resolved configs, the overrides shared by every point); every point's
-  config is loaded before anything runs, so a typo fails in seconds."""
+def checked_points(args: argparse.Namespace):
+  """(points, their resolved configs, each point's overrides); every point's config is
+  loaded before anything runs, so a typo fails in seconds."""
   if args.seeds < 1:
     raise ConfigError(f"--seeds got {args.seeds}; allowed: an integer >= 1")
   if args.jobs < 1:
     raise ConfigError(f"--jobs got {args.jobs}; allowed: an integer >= 1")
+  if args.env_steps is not None and args.env_steps <= 0:
+    raise ConfigError(f"--env-steps got {args.env_steps:g}; allowed: a number > 0")
   points = grid_points(args.grid)
   common = {k: parse_value(v) for k, v in (parse_assignment(s, "--set") for s in args.set)}
   common["num_seeds"] = args.seeds
-  configs = []
+  configs, overrides = [], []
   for point in points:
     try:
-      configs.append(train.load_config(args.config, {**common, **point}))
+      point_overrides = {**common, **point}
+      config = train.load_config(args.config, point_overrides)
+      if args.env_steps is not None:  # the same budget for every point, whatever its batch
+        point_overrides["num_iterations"] = math.ceil(
+            args.env_steps / (config.num_envs * config.num_steps))
+        config = train.load_config(args.config, point_overrides)
     except ConfigError as e:
       if not point:
         raise
       raise ConfigError(f"point {point_name(point)}: {e}") from e
-  return points, configs, common
+    configs.append(config)
+    overrides.append(point_overrides)
+  return points, configs, overrides
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
   parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--config", required=True, help="experiment config file")
@@ -98,26 +108,33 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every point")
   parser.add_argument("--seeds", type=int, default=1, help="seeds per point (vmapped)")
+  parser.add_argument("--env-steps", type=float, default=None, metavar="N",
+                      help="env steps per seed for every point (sets num_iterations from "
+                      "the point's num_envs x num_steps)")
   parser.add_argument("--jobs", type=int, default=1,
                       help="points run at once, one per GPU (subprocesses)")
   parser.add_argument("--compilation_cache", default=None, metavar="DIR",
                       help="JAX's persistent compilation cache, shared by the points; empty "
                       "turns it off (default: $JAX_COMPILATION_CACHE_DIR, else "
                       f"{train.DEFAULT_COMPILATION_CACHE})")
-  args = parser.parse_args(argv)
+  return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+  args = build_parser().parse_args(argv)
   try:
-    points, configs, common = _checked_points(args)
+    points, configs, overrides = checked_points(args)
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
 
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []
-  for point, config in zip(points, configs):
+  for point, config, point_overrides in zip(points, configs, overrides):
     workdir = args.workdir / point_name(point)
     if train.is_finished(workdir):
       print(f"[sweep] {workdir.name}: finished, skipped")
       continue
-    todo.append((point, config, workdir))
+    todo.append((point_overrides, config, workdir))
   print(f"[sweep] {len(points)} points x {args.seeds} seeds; {len(todo)} to run")
 
   if args.jobs == 1:
@@ -144,14 +161,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         for proc, _, _ in running:
           proc.send_signal(signal.SIGTERM)
       while queue and free_gpus:
-        point, _, workdir = queue.pop(0)
+        point_overrides, _, workdir = queue.pop(0)
         gpu = free_gpus.pop(0)
         cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress",
                f"--compilation_cache={cache}"]
         if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
           cmd.append(f"--resume={workdir}")
         else:
-          cmd += [f"--workdir={workdir}", *_config_flags(args.config, {**common, **point})]
+          cmd += [f"--workdir={workdir}", *_config_flags(args.config, point_overrides)]
         env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
         print(f"[sweep] {workdir.name} on GPU {gpu}", flush=True)
         running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))

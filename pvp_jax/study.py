@@ -1,0 +1,115 @@
+"""The paper's study as named sweeps: each question is a grid over one task's experiment,
+every point trained for the same env-step budget with its seeds vmapped.
+
+    python -m pvp_jax.study methods --task velocity --seeds 3 --env-steps 5e8 --workdir runs/study
+    python -m pvp_jax.plot runs/study/methods_velocity --terms
+
+A question runs through the sweep launcher (`pvp_jax.sweep`), so an interrupted study
+continues where it stopped when the same command is run again, finished points are
+skipped, and `--jobs N` spreads points over N GPUs. `--dry-run` prints the points and
+their iteration counts without training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+from typing import NamedTuple, Sequence
+
+from pvp_jax import sweep, train
+from pvp_jax.config import ConfigError
+
+PROG = "python -m pvp_jax.study"
+EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
+SRL_METHODS = "pvp,simsiam,vae,spr"
+
+TASKS = {
+    "velocity": "velocity.py",
+    "velocity_rough": "velocity_rough.py",
+    "mimic": "mimic.py",
+    "g1_velocity": "g1_velocity.py",
+    "g1_mimic": "g1_mimic.py",
+    "pointmass": "pointmass.py",   # a cheap check of a study's plumbing
+}
+
+
+class Question(NamedTuple):
+  about: str
+  grid: tuple[str, ...]
+  sets: tuple[str, ...] = ()
+
+
+QUESTIONS = {
+    # Q1 at the paper's synchronized updates (T = 1) and at the experiments' T = 50.
+    "methods": Question("PPO against each SRL method", (f"srl.method=none,{SRL_METHODS}",
+                                                       "srl.interval=1,50")),
+    "interval": Question("the SRL interval T (Q2)", (f"srl.method={SRL_METHODS}",
+                                                     "srl.interval=1,50,100")),
+    "proportion": Question("the SRL loss's share of each minibatch (Q3)",
+                           (f"srl.method={SRL_METHODS}", "srl.data_proportion=0.1,0.5,1.0")),
+    "encoder": Question("SRL on the policy encoder or the value encoder (Q4)",
+                        (f"srl.method={SRL_METHODS}", "srl.target_encoder=policy,value")),
+    "lambda": Question("PvP's weight lambda", ("srl.coef=0.1,0.5,1.0",), ("srl.method=pvp",)),
+    "tsd": Question("teacher-student distillation against PPO and PvP",
+                    ("srl.method=none,pvp,tsd",)),
+    "critic": Question("the privileged critic against a proprioceptive-only one",
+                       ("symmetric_critic=False,True", "srl.method=none,pvp")),
+}
+
+
+def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
+  q = QUESTIONS[question]
+  out = ["--config", str(EXPERIMENTS / TASKS[args.task]),
+         "--workdir", str(args.workdir / f"{question}_{args.task}"),
+         "--seeds", str(args.seeds), "--env-steps", str(args.env_steps),
+         "--jobs", str(args.jobs)]
+  for entry in q.grid:
+    out += ["--grid", entry]
+  for entry in (*q.sets, *args.set):
+    out += ["--set", entry]
+  if args.compilation_cache is not None:
+    out += ["--compilation_cache", args.compilation_cache]
+  return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+  parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("question", choices=sorted(QUESTIONS),
+                      help="; ".join(f"{k}: {q.about}" for k, q in QUESTIONS.items()))
+  parser.add_argument("--task", default="velocity", choices=sorted(TASKS))
+  parser.add_argument("--workdir", type=pathlib.Path, default=pathlib.Path("runs/study"),
+                      help="each question's sweep goes to WORKDIR/<question>_<task>")
+  parser.add_argument("--seeds", type=int, default=3, help="seeds per point (vmapped)")
+  parser.add_argument("--env-steps", type=float, default=5e8, metavar="N",
+                      help="env steps per seed and point")
+  parser.add_argument("--jobs", type=int, default=1, help="points at once, one per GPU")
+  parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="override applied to every point")
+  parser.add_argument("--compilation_cache", default=None, metavar="DIR")
+  parser.add_argument("--dry-run", action="store_true",
+                      help="print the points and their iteration counts, train nothing")
+  return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+  args = build_parser().parse_args(argv)
+  forwarded = sweep_args(args.question, args)
+  if not args.dry_run:
+    return sweep.main(forwarded)
+  try:
+    points, configs, _ = sweep.checked_points(sweep.build_parser().parse_args(forwarded))
+  except ConfigError as e:
+    train.exit_with_usage_error(PROG, e)
+  print(f"{PROG} {args.question} --task {args.task}: {QUESTIONS[args.question].about}")
+  print(f"{sweep.PROG} {' '.join(forwarded)}")
+  for point, config in zip(points, configs):
+    steps = config.num_iterations * config.num_envs * config.num_steps
+    print(f"  {sweep.point_name(point)}: {config.num_iterations} iterations, "
+          f"{steps / 1e6:.1f}M env steps x {config.num_seeds} seeds")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

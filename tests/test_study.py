@@ -1,0 +1,36 @@
+"""The study driver: named sweeps at a fixed env-step budget per point."""
+
+import pytest
+
+from pvp_jax import study
+from pvp_jax.logger import read_metrics
+
+
+def test_a_question_trains_every_point_to_the_same_budget_and_resumes(tmp_path, capsys):
+  args = ["lambda", "--task", "pointmass", "--workdir", str(tmp_path), "--seeds", "2",
+          "--env-steps", "1500", "--compilation_cache", "",
+          "--set", "log.every=1", "--set", "checkpoint.every=1", "--set", "cpu_fallback=False"]
+  assert study.main(args + ["--dry-run"]) == 0
+  out = capsys.readouterr().out
+  # PointMass runs 64 envs x 16 steps an iteration: 1500 env steps need 2 iterations.
+  assert out.count("2 iterations, 0.0M env steps x 2 seeds") == 3
+  assert not list(tmp_path.iterdir())           # a dry run trains nothing
+  assert study.main(args) == 0
+  points = sorted(p.name for p in (tmp_path / "lambda_pointmass").iterdir())
+  assert points == ["srl.coef=0.1", "srl.coef=0.5", "srl.coef=1.0"]
+  for point in points:
+    records = read_metrics(tmp_path / "lambda_pointmass" / point)
+    assert {r["seed"] for r in records} == {0, 1}
+    assert max(r["env_steps"] for r in records) == 2 * 64 * 16
+  assert study.main(args) == 0
+  assert capsys.readouterr().out.count("finished, skipped") == 3
+
+
+def test_bad_study_arguments_fail_in_one_line(tmp_path, capsys):
+  with pytest.raises(SystemExit) as e:
+    study.main(["nosuchquestion"])
+  assert e.value.code == 2
+  with pytest.raises(SystemExit) as e:
+    study.main(["lambda", "--task", "pointmass", "--env-steps", "0", "--dry-run"])
+  assert e.value.code == 2
+  assert "--env-steps got 0" in capsys.readouterr().err
