@@ -103,8 +103,16 @@ def read_metrics(workdir: str | os.PathLike) -> list[dict[str, float]]:
   path = pathlib.Path(workdir) / METRICS_FILE
   if not path.exists():
     raise FileNotFoundError(f"no {METRICS_FILE} in {workdir}")
-  with open(path) as f:
-    return [json.loads(line) for line in f if line.strip()]
+  lines = [line for line in path.read_text().splitlines() if line.strip()]
+  records = []
+  for number, line in enumerate(lines, 1):
+    try:
+      records.append(json.loads(line))
+    except json.JSONDecodeError as e:
+      if number == len(lines):   # the last line of a run still writing it, or killed
+        break
+      raise ValueError(f"{path}: line {number} is not JSON ({e})") from e
+  return records
 
 
 class Progress:

@@ -64,6 +64,15 @@ def test_logger_jsonl_tensorboard_and_resume(tmp_path):
   assert glob.glob(str(tmp_path / "tensorboard" / "seed_1" / "events.out.tfevents*"))
   RunLogger(tmp_path, resume_iteration=4).close()
   assert max(r["iteration"] for r in read_metrics(tmp_path)) == 3
+  # A run killed while writing leaves half a line: readers skip it; a bad line before the
+  # end is an error that names the file and the line.
+  metrics = tmp_path / "metrics.jsonl"
+  complete = metrics.read_text()
+  metrics.write_text(complete + '{"iteration": 4, "se')
+  assert len(read_metrics(tmp_path)) == 8
+  metrics.write_text('{"iteration": 0, "se\n' + complete)
+  with pytest.raises(ValueError, match="metrics.jsonl: line 1 is not JSON"):
+    read_metrics(tmp_path)
 
 
 def test_plot_curves_and_summary(tmp_path):
