@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from envs.motions import render
+from envs.motions.kinematics import heading
 
 WIDTH, HEIGHT, FPS = 480, 360, 30.0
 COMMAND_RGBA = (0.1, 0.8, 0.2, 0.9)   # the command: green
@@ -34,11 +35,6 @@ class Segment(NamedTuple):
   title: str
   command: np.ndarray | None = None
   ghost_qpos: np.ndarray | None = None
-
-
-def _yaw(quat_wxyz: np.ndarray) -> float:
-  w, x, y, z = quat_wxyz
-  return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
 def _body_to_world(v_xy: np.ndarray, yaw: float) -> np.ndarray:
@@ -81,7 +77,7 @@ def render_segments(model: mujoco.MjModel, segments: Sequence[Segment], ctrl_dt:
       height_m = float(np.median(seg.qpos[:, 2]))
       for t in np.minimum(np.round(times / ctrl_dt).astype(int), steps - 1):
         q, v = seg.qpos[t], seg.qvel[t]
-        yaw = _yaw(q[3:7])
+        yaw = float(heading(q[3:7])[0])
         base = np.array([q[0], q[1], ARROW_HEIGHT], np.float64)
         lines = [f"{seg.title}  t {t * ctrl_dt:5.2f} s"]
         arrows = []

@@ -25,6 +25,13 @@ def rotations(quat_wxyz: np.ndarray) -> Rotation:
   return Rotation.from_quat(np.asarray(quat_wxyz, np.float64).reshape(-1, 4), scalar_first=True)
 
 
+def heading(quat_wxyz: np.ndarray) -> np.ndarray:
+  """[N] yaw angles (rad) of w-first quaternions: where each body's x axis points in the
+  ground plane."""
+  x_axis = rotations(quat_wxyz).apply([1.0, 0.0, 0.0])
+  return np.arctan2(x_axis[:, 1], x_axis[:, 0])
+
+
 def quats(rot: Rotation) -> np.ndarray:
   """w-first unit quaternions with w >= 0 (one sign per rotation)."""
   q = rot.as_quat(scalar_first=True).reshape(-1, 4)

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from envs.motions.clip import MotionClip, MotionError
-from envs.motions.kinematics import RobotKinematics, quats, rotations
+from envs.motions.kinematics import RobotKinematics, heading, quats, rotations
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,11 +82,6 @@ def retime(clip: MotionClip, speed: float, kin: RobotKinematics) -> MotionClip:
   return build(kin, clip.fps, states, {**clip.meta, "speed": speed})
 
 
-def _yaw(quat: np.ndarray) -> np.ndarray:
-  x_axis = rotations(quat).apply([1.0, 0.0, 0.0])
-  return np.arctan2(x_axis[:, 1], x_axis[:, 0])
-
-
 def _planar_move(states: States, yaw: float, pivot: np.ndarray, target: np.ndarray) -> States:
   """Rotates `states` about z by `yaw` around the point `pivot` (xy) and moves the pivot
   to `target` (xy): a change of where the motion happens, not of the motion."""
@@ -99,7 +94,7 @@ def _planar_move(states: States, yaw: float, pivot: np.ndarray, target: np.ndarr
 def _align(states: States, to: States) -> States:
   """`states` moved on the floor so that its first frame stands where `to`'s last frame
   stands, facing the same way."""
-  yaw = _yaw(to.root_quat[-1:])[0] - _yaw(states.root_quat[:1])[0]
+  yaw = heading(to.root_quat[-1:])[0] - heading(states.root_quat[:1])[0]
   return _planar_move(states, yaw, states.root_pos[0, :2], to.root_pos[-1, :2])
 
 
