@@ -160,3 +160,41 @@ def joint_torque_limits(torque: jp.ndarray, soft_limit: jp.ndarray) -> jp.ndarra
   """sum_j max(|tau_j| - soft limit_j, 0): the table's "sum_j tau_j" read as the excess
   over the (soft) torque limits, as the velocity limits are."""
   return jp.sum(jp.clip(jp.abs(torque) - soft_limit, 0.0, None))
+
+
+# Optional motion-tracking terms beyond the paper's table (BeyondMimic's; weight 0 in the
+# paper's config). The paper's terms track joints only, so nothing holds the root or the
+# hands and feet to the reference's places.
+
+def _yaw(quat_wxyz: jp.ndarray) -> jp.ndarray:
+  w, x, y, z = quat_wxyz
+  return jp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def anchor_pos_tracking(root_pos: jp.ndarray, ref_root_pos: jp.ndarray,
+                        sigma: float) -> jp.ndarray:
+  """exp(-||p_root - p_root^ref||^2 / sigma^2), world frame."""
+  return jp.exp(-jp.sum(jp.square(root_pos - ref_root_pos)) / sigma**2)
+
+
+def anchor_ori_tracking(root_quat: jp.ndarray, ref_root_quat: jp.ndarray,
+                        sigma: float) -> jp.ndarray:
+  """exp(-theta^2 / sigma^2), theta the angle (rad) of the rotation between the root's
+  orientation and the reference's (w-first quaternions)."""
+  cos_half = jp.clip(jp.abs(jp.dot(root_quat, ref_root_quat)), 0.0, 1.0)
+  return jp.exp(-jp.square(2.0 * jp.arccos(cos_half)) / sigma**2)
+
+
+def body_pos_tracking(body_pos: jp.ndarray, ref_body_pos: jp.ndarray, root_pos: jp.ndarray,
+                      root_quat: jp.ndarray, ref_root_pos: jp.ndarray,
+                      ref_root_quat: jp.ndarray, sigma: float) -> jp.ndarray:
+  """exp(-mean_k ||p_k - p_k^ref'||^2 / sigma^2) over the keypoint bodies [K, 3], where
+  the reference's bodies are moved so that its root stands where the robot's does (its
+  ground position and heading; the reference's height): the pose relative to the root
+  is tracked, not where the robot has drifted to."""
+  turn = _yaw(root_quat) - _yaw(ref_root_quat)
+  c, s = jp.cos(turn), jp.sin(turn)
+  rot = jp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+  anchor = jp.array([root_pos[0], root_pos[1], ref_root_pos[2]])
+  moved = (ref_body_pos - ref_root_pos) @ rot.T + anchor
+  return jp.exp(-jp.mean(jp.sum(jp.square(body_pos - moved), axis=-1)) / sigma**2)

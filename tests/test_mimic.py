@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jp
 import numpy as np
 import pytest
+from brax import math as brax_math
 
 import envs
 from envs.mimic.reference import Bins
@@ -98,10 +99,23 @@ def test_perfect_tracking_gives_each_tracking_term_its_maximum(short_env, short_
   q = short_env._measure(data)
   ref = short_env.reference(state.info)
   keypoints = data.xpos[short_env._keypoint_bodies]
-  terms = short_env._reward_terms(q, q["joint_vel"], keypoints, ref, jp.zeros(31),
+  root_quat = data.qpos[3:7]
+  terms = short_env._reward_terms(q, q["joint_vel"], root_quat, keypoints, ref, jp.zeros(31),
                                   jp.zeros(31))
-  for term in ("joint_pos_tracking", "feet_distance_tracking", "waist_tracking"):
+  for term in ("joint_pos_tracking", "feet_distance_tracking", "waist_tracking",
+               "anchor_pos_tracking", "anchor_ori_tracking", "body_pos_tracking"):
     assert float(terms[term]) == pytest.approx(1.0, abs=1e-4), term
+  # The whole robot 1 m away and turned 90 degrees: its root is off, its pose is not.
+  turn = jp.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+  root = keypoints[short_env.keypoint_names.index("pelvis")]
+  rz = jp.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+  moved = (keypoints - root) @ rz.T + root + jp.array([1.0, 0.0, 0.0])
+  moved_quat = brax_math.quat_mul(turn, root_quat)
+  terms = short_env._reward_terms(q, q["joint_vel"], moved_quat, moved, ref, jp.zeros(31),
+                                  jp.zeros(31))
+  assert float(terms["body_pos_tracking"]) == pytest.approx(1.0, abs=1e-4)
+  assert float(terms["anchor_pos_tracking"]) < 1e-4       # exp(-1 / 0.3^2)
+  assert float(terms["anchor_ori_tracking"]) < 1e-4       # exp(-(pi/2)^2 / 0.4^2)
   kpis = short_env._kpis(q, keypoints, ref)
   assert float(kpis["kpi/keypoint_error"]) < 1e-3 and float(kpis["kpi/joint_pos_error"]) < 1e-5
   assert not bool(short_env._tracking_lost(data, q, keypoints, ref))

@@ -78,23 +78,29 @@ def check_observations(cfg: ml_collections.ConfigDict) -> None:
 
 # ---------------------------------------------------------------------------- reward
 
-POSITIVE_TERMS = ("joint_pos_tracking", "feet_distance_tracking", "waist_tracking")
+POSITIVE_TERMS = ("joint_pos_tracking", "feet_distance_tracking", "waist_tracking",
+                  "anchor_pos_tracking", "anchor_ori_tracking", "body_pos_tracking")
 
 
 def reward_scales() -> dict[str, float]:
-  """The weights of the paper's mimic reward table, in its order."""
+  """The weights of the paper's mimic reward table, in its order; then BeyondMimic's root
+  and body tracking terms, off (0) as the paper has them (BeyondMimic weighs them 0.5,
+  0.5 and 1.0)."""
   return dict(joint_pos_tracking=2.0, feet_distance_tracking=0.5, waist_tracking=0.5,
               action_rate=-1e-3, joint_vel=-5e-4, joint_acc=-1e-7, joint_torque=-1e-5,
-              joint_pos_limits=-1.0, joint_torque_limits=-0.01, joint_vel_limits=-0.2)
+              joint_pos_limits=-1.0, joint_torque_limits=-0.01, joint_vel_limits=-0.2,
+              anchor_pos_tracking=0.0, anchor_ori_tracking=0.0, body_pos_tracking=0.0)
 
 
 def reward_config() -> dict:
   """The paper gives no sigmas. joint_pos_tracking_sigma: an error of 0.1 rad on every
   joint of Oli (a summed square of 0.31 rad^2) gives 0.54 of the term's maximum.
   feet_distance_sigma (m^2, the table's exp(-|d - d_ref|^2 / sigma)): 0.1 m off gives
-  0.37. The waist term is the table's exp(-sum |delta - delta_ref|), no sigma."""
+  0.37. The waist term is the table's exp(-sum |delta - delta_ref|), no sigma. The
+  optional root and body terms take BeyondMimic's: 0.3 m, 0.4 rad, 0.3 m."""
   return dict(scales=reward_scales(), scale_by_ctrl_dt=True,
               joint_pos_tracking_sigma=0.5, feet_distance_sigma=0.01,
+              anchor_pos_sigma=0.3, anchor_ori_sigma=0.4, body_pos_sigma=0.3,
               waist_joints=("waist_roll_joint", "waist_pitch_joint"),
               soft_joint_pos_limit_factor=0.9, soft_joint_vel_limit_factor=0.9,
               soft_torque_limit_factor=0.9,
@@ -105,7 +111,8 @@ def check_reward(cfg: ml_collections.ConfigDict, joint_names: tuple[str, ...],
                  has_velocity_limits: bool) -> None:
   r = cfg.reward
   humanoid.check_reward_scales(r.scales, POSITIVE_TERMS)
-  for k in ("joint_pos_tracking_sigma", "feet_distance_sigma"):
+  for k in ("joint_pos_tracking_sigma", "feet_distance_sigma", "anchor_pos_sigma",
+            "anchor_ori_sigma", "body_pos_sigma"):
     check(r[k] > 0, f"reward.{k}", r[k], "> 0")
   missing = [j for j in r.waist_joints if j not in joint_names]
   check(len(r.waist_joints) > 0 and not missing, "reward.waist_joints", tuple(r.waist_joints),

@@ -198,8 +198,8 @@ class MimicEnv(HumanoidEnv):
     fall = self._fell(q) | tracking_lost
     finite = self._finite(data)
     clip_end = info["frame"] >= self._ref.lengths[info["clip"]] - 1
-    weighted = self._weigh(self._reward_terms(q, data0.qvel[self._qvel_idx], keypoints, ref,
-                                              action, info["last_action"]))
+    weighted = self._weigh(self._reward_terms(q, data0.qvel[self._qvel_idx], data.qpos[3:7],
+                                              keypoints, ref, action, info["last_action"]))
     reward = sum(weighted.values())
 
     ended = fall | clip_end
@@ -243,9 +243,11 @@ class MimicEnv(HumanoidEnv):
     left, right = self._feet_keypoints
     return jp.linalg.norm(keypoints[left] - keypoints[right])
 
-  def _reward_terms(self, q, last_qvel, keypoints, ref, action, last_action
+  def _reward_terms(self, q, last_qvel, root_quat, keypoints, ref, action, last_action
                     ) -> dict[str, jax.Array]:
     r = self._cfg.reward
+    root_pos = self._keypoint_root(keypoints)
+    ref_root_pos = self._keypoint_root(ref["keypoints"])
     return dict(
         joint_pos_tracking=rewards.joint_pos_tracking(q["joint_pos"], ref["joint_pos"],
                                                       r.joint_pos_tracking_sigma),
@@ -262,6 +264,13 @@ class MimicEnv(HumanoidEnv):
                                                   self._soft_upper),
         joint_torque_limits=rewards.joint_torque_limits(q["torque"], self._soft_torque_limit),
         joint_vel_limits=rewards.joint_vel_limits(q["joint_vel"], self._soft_vel_limit),
+        anchor_pos_tracking=rewards.anchor_pos_tracking(root_pos, ref_root_pos,
+                                                        r.anchor_pos_sigma),
+        anchor_ori_tracking=rewards.anchor_ori_tracking(root_quat, ref["root_quat"],
+                                                        r.anchor_ori_sigma),
+        body_pos_tracking=rewards.body_pos_tracking(keypoints, ref["keypoints"], root_pos,
+                                                    root_quat, ref_root_pos, ref["root_quat"],
+                                                    r.body_pos_sigma),
     )
 
   def _kpis(self, q, keypoints, ref) -> dict[str, jax.Array]:
