@@ -262,12 +262,14 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
              record_trajectories: bool = False, progress: bool = True,
              onnx_path: str | os.PathLike | None = None, env_name: str | None = None,
              commands: Sequence[Sequence[float]] | None = None,
-             video: str | os.PathLike | None = None) -> dict[str, Any]:
+             video: str | os.PathLike | None = None,
+             settle_seconds: float = 0.0) -> dict[str, Any]:
   """Runs the policy (a policy file, or `onnx_path` in env `env_name`) in the requested
   physics; returns the JSON-able result (plus 'trajectories' {physics: {field: [T, N,
   ...]}} numpy arrays with `record_trajectories`, the envs of each command side by side).
   `commands`: held commands (vx, vy, yaw rate), one run each; `video`: an mp4 of env 0
-  of each run, on the reference side when it runs."""
+  of each run, on the reference side when it runs; `settle_seconds`: the velocity
+  tracking KPIs leave out the run's first seconds."""
   import envs  # noqa: PLC0415
 
   check_run_args(physics, num_envs, seconds)
@@ -301,6 +303,10 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
   if num_steps < 1:
     raise ConfigError(f"--seconds got {seconds}; allowed: at least one control step "
                       f"(ctrl_dt={ctrl_dt} s)")
+  settle_steps = int(round(settle_seconds / ctrl_dt))
+  if not 0 <= settle_steps < num_steps:
+    raise ConfigError(f"--settle got {settle_seconds}; allowed: 0 <= settle < --seconds "
+                      f"({seconds})")
   episode_length = subject.episode_length or num_steps + 1   # None: no time-out in the window
   clip_lengths = getattr(env, "clip_lengths", None)
   if clip_lengths and "env.episode_length" not in sets:
@@ -324,6 +330,7 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
   result: dict[str, Any] = {
       "policy": subject.info,
       "num_envs": num_envs, "seconds": num_steps * ctrl_dt, "control_steps": num_steps,
+      "settle_s": settle_steps * ctrl_dt,
       "seed": seed, "env_overrides": sets, "randomization": bool(keep_randomization),
       "observation_noise": bool(keep_noise), "episode_length": episode_length,
       "physics": {}, "kpis": {}, "timing_s": {}}
@@ -346,14 +353,15 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
     result["timing_s"][kind] = {"compile": compile_s, "run": time.perf_counter() - t0}
     result["physics"][kind] = physics_info(envs_by_kind[kind], kind)
   pooled = {kind: _pool(r) for kind, r in runs.items()}
-  result.update(_kpi_block(pooled, kinds, ctrl_dt, tolerances))
+  result.update(_kpi_block(pooled, kinds, ctrl_dt, tolerances, settle_steps))
   if clip_lengths:
     result["per_clip"] = {kind: per_clip_kpis(runs[kind][0], env.clip_names, ctrl_dt)
                           for kind in kinds}
   if held:
     result["commands"] = [
         {"command": [float(v) for v in c],
-         **_kpi_block({k: runs[k][i] for k in kinds}, kinds, ctrl_dt, tolerances)}
+         **_kpi_block({k: runs[k][i] for k in kinds}, kinds, ctrl_dt, tolerances,
+                      settle_steps)}
         for i, c in enumerate(commands)]
   if record_trajectories:
     result["trajectories"] = {
@@ -369,11 +377,13 @@ def evaluate(policy_path: str | os.PathLike | None, physics: str = "both", num_e
 
 
 def _kpi_block(records: dict[str, dict], kinds: Sequence[str], ctrl_dt: float,
-               tolerances) -> dict[str, Any]:
+               tolerances, settle_steps: int) -> dict[str, Any]:
   """{'kpis': {kind: ...}} and, for both physics, the comparison and verdict."""
-  out: dict[str, Any] = {"kpis": {k: compute_kpis(records[k], ctrl_dt) for k in kinds}}
+  out: dict[str, Any] = {"kpis": {k: compute_kpis(records[k], ctrl_dt, settle_steps)
+                                  for k in kinds}}
   if len(kinds) == 2:
-    standard_errors = paired_standard_errors(records["mjx"], records["reference"], ctrl_dt)
+    standard_errors = paired_standard_errors(records["mjx"], records["reference"], ctrl_dt,
+                                             settle_steps)
     out["comparison"] = compare(out["kpis"]["mjx"], out["kpis"]["reference"], tolerances,
                                 standard_errors)
     out["verdict"], out["unresolved"] = kpis_lib.verdict(out["comparison"])
@@ -453,6 +463,9 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--physics", default="both", choices=PHYSICS)
   p.add_argument("--num-envs", type=int, default=32)
   p.add_argument("--seconds", type=float, default=10.0, help="simulated time per env")
+  p.add_argument("--settle", type=float, default=0.0, metavar="SECONDS",
+                 help="leave the first SECONDS out of the velocity tracking KPIs (the "
+                 "time a policy takes from rest to a held command)")
   p.add_argument("--command", action="append", default=[], metavar="VX,VY,WZ",
                  help="hold this command (m/s, m/s, rad/s; base frame) for the whole run, "
                       "no resampling; repeatable: one run and one KPI table per command")
@@ -528,7 +541,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       args.keep_randomization, args.keep_noise, args.seed, tolerances,
                       record_trajectories=args.trajectories is not None,
                       onnx_path=args.onnx, env_name=args.env, commands=commands,
-                      video=args.video)
+                      video=args.video, settle_seconds=args.settle)
   except (ConfigError, PolicyError, MotionError) as e:
     exit_with_usage_error(parser.prog, e)
   trajectories = result.pop("trajectories", None)

@@ -83,8 +83,12 @@ KPI_RECORD_KEYS = ("reward", "done", "truncation", "metrics", "action_nonfinite"
                    "abs_torque", "base_vel", "command")
 
 
-def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
-  """The KPIs of the module docstring from rollout records (numpy, leaves [T, N, ...])."""
+def compute_kpis(records: dict, ctrl_dt: float, settle_steps: int = 0
+                 ) -> dict[str, float | None]:
+  """The KPIs of the module docstring from rollout records (numpy, leaves [T, N, ...]).
+  The velocity tracking errors and speeds leave out the first `settle_steps` steps (a
+  policy starting from rest needs a moment to reach a held command); the other KPIs
+  cover every step."""
   reward = np.asarray(records["reward"], np.float64)
   num_steps, num_envs = reward.shape
   metrics = {k: np.asarray(v, np.float64) for k, v in records["metrics"].items()}
@@ -92,6 +96,8 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
   alive = ~done   # at a done step the state shown is the reset one
   minutes = num_envs * num_steps * ctrl_dt / 60.0
   mean = lambda key: float(metrics[key].mean()) if key in metrics else None  # noqa: E731
+  settled = lambda key: (float(metrics[key][settle_steps:].mean())  # noqa: E731
+                         if key in metrics else None)
   if "termination/fall" in metrics:
     falls = metrics["termination/fall"] > 0
   else:
@@ -105,9 +111,11 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
   held = {}
   if "base_vel" in records and "command" in records:
     vel, cmd = (np.asarray(records[k], np.float64) for k in ("base_vel", "command"))
-    held = {"forward_vel_error": alive_mean(np.abs(vel[..., 0] - cmd[..., 0])),
-            "lateral_vel_error": alive_mean(np.abs(vel[..., 1] - cmd[..., 1])),
-            **{name: alive_mean(vel[..., i]) for i, name in enumerate(ACHIEVED)}}
+    vel, cmd, live = vel[settle_steps:], cmd[settle_steps:], alive[settle_steps:]
+    live_mean = lambda x: float((x * live).sum() / max(live.sum(), 1))  # noqa: E731
+    held = {"forward_vel_error": live_mean(np.abs(vel[..., 0] - cmd[..., 0])),
+            "lateral_vel_error": live_mean(np.abs(vel[..., 1] - cmd[..., 1])),
+            **{name: live_mean(vel[..., i]) for i, name in enumerate(ACHIEVED)}}
   mimic = {}
   if "kpi/clip_completed" in metrics:   # motion imitation
     completed = float(metrics["kpi/clip_completed"].sum())
@@ -119,11 +127,11 @@ def compute_kpis(records: dict, ctrl_dt: float) -> dict[str, float | None]:
              "keypoint_error_local_mm": mm("kpi/keypoint_error_local"),
              "feet_distance_error_mm": mm("kpi/feet_distance_error")}
   return {
-      "lin_vel_error": mean("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
-                            else "kpi/vel_error"),  # PointMass's name of the same error
-      "ang_vel_error": mean("kpi/ang_vel_error"),
-      "base_speed": mean("kpi/base_speed"),
-      "command_speed": mean("kpi/command_speed"),  # the same on both sides: not compared
+      "lin_vel_error": settled("kpi/lin_vel_error" if "kpi/lin_vel_error" in metrics
+                               else "kpi/vel_error"),  # PointMass's name of the same error
+      "ang_vel_error": settled("kpi/ang_vel_error"),
+      "base_speed": settled("kpi/base_speed"),
+      "command_speed": settled("kpi/command_speed"),  # the same on both sides: not compared
       **held,
       **mimic,
       "falls_per_env_minute": float(falls.sum() / minutes),
@@ -157,8 +165,8 @@ def _finite(x: float | None) -> bool:
   return x is not None and math.isfinite(x)
 
 
-def paired_standard_errors(records: dict, ref_records: dict,
-                           ctrl_dt: float) -> dict[str, float | None]:
+def paired_standard_errors(records: dict, ref_records: dict, ctrl_dt: float,
+                           settle_steps: int = 0) -> dict[str, float | None]:
   """Jackknife standard error, over envs, of each KPI's difference records - ref_records.
   Env i of one run pairs with env i of the other (same initial state and commands), so
   leaving it out of both keeps the spread the two runs share out of the error. None for
@@ -169,7 +177,8 @@ def paired_standard_errors(records: dict, ref_records: dict,
     return dict.fromkeys(DEFAULT_TOLERANCES)
 
   def differences(envs: np.ndarray) -> dict[str, float | None]:
-    a, b = (compute_kpis(jax.tree.map(lambda x: np.asarray(x)[:, envs], r), ctrl_dt)
+    a, b = (compute_kpis(jax.tree.map(lambda x: np.asarray(x)[:, envs], r), ctrl_dt,
+                         settle_steps)
             for r in runs)
     return {k: a[k] - b[k] if _finite(a.get(k)) and _finite(b.get(k)) else None
             for k in DEFAULT_TOLERANCES}

@@ -308,6 +308,26 @@ def test_kpis_and_verdicts_on_hand_made_records():
   assert rows["ang_vel_error"]["verdict"] == "pass" and rows["ang_vel_error"]["rel_diff"] is None
 
 
+def test_settle_leaves_the_start_out_of_the_tracking_errors_only():
+  """A held command 0.5 m/s forward reached after 2 of 10 steps; env 0 falls at step 5."""
+  vel = np.zeros((10, 2, 3))
+  vel[2:, :, 0] = 0.5
+  done = np.zeros((10, 2))
+  done[5, 0] = 1.0
+  error = np.abs(vel[..., 0] - 0.5)
+  records = {"reward": np.zeros((10, 2)), "done": done, "truncation": np.zeros((10, 2)),
+             "action_nonfinite": np.zeros((10, 2), bool), "base_vel": vel,
+             "command": np.broadcast_to([0.5, 0.0, 0.0], vel.shape),
+             "metrics": {"kpi/lin_vel_error": error, "kpi/ang_vel_error": np.zeros((10, 2)),
+                         "termination/fall": done}}
+  whole, settled = (evaluate.compute_kpis(records, 0.1, s) for s in (0, 2))
+  assert whole["lin_vel_error"] == pytest.approx(0.1)
+  assert whole["forward_vel_error"] == pytest.approx(0.5 * 4 / 19)   # the done step left out
+  assert settled["lin_vel_error"] == settled["forward_vel_error"] == 0.0
+  assert settled["forward_vel"] == pytest.approx(0.5)
+  assert settled["falls_per_env_minute"] == whole["falls_per_env_minute"] > 0
+
+
 def _steady_records(lin_vel_error: np.ndarray) -> dict:
   """Records of envs that never end, with a per-step lin_vel_error [T, N]."""
   shape = lin_vel_error.shape
