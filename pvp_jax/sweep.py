@@ -6,7 +6,8 @@ one program.
         [--set srl.method=pvp] [--jobs 2]
 
 Each point gets its own workdir named after its values; a point whose run finished is
-skipped, an interrupted one resumes from its last checkpoint. With `--jobs N` points run
+skipped, an interrupted one (or one given more iterations or `--env-steps` than it ran)
+continues from its last checkpoint. With `--jobs N` points run
 N at a time in subprocesses, each on its own GPU (CUDA_VISIBLE_DEVICES). SIGTERM stops
 the running points after their current block with a checkpoint and starts no new one;
 the sweep exits 143, and the same command continues it.
@@ -131,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   todo = []
   for point, config, point_overrides in zip(points, configs, overrides):
     workdir = args.workdir / point_name(point)
-    if train.is_finished(workdir):
+    if (train.is_finished(workdir)
+        and train.saved_config(workdir).num_iterations >= config.num_iterations):
       print(f"[sweep] {workdir.name}: finished, skipped")
       continue
     todo.append((point_overrides, config, workdir))
@@ -165,10 +167,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         gpu = free_gpus.pop(0)
         cmd = [sys.executable, "-m", "pvp_jax.train", "--no_progress",
                f"--compilation_cache={cache}"]
-        if train.has_checkpoint(workdir):  # interrupted: continue with its saved config
-          cmd.append(f"--resume={workdir}")
-        else:
-          cmd += [f"--workdir={workdir}", *_config_flags(args.config, point_overrides)]
+        # an interrupted point (or one given more env steps) continues from its checkpoint
+        cmd.append(f"--resume={workdir}" if train.has_checkpoint(workdir)
+                   else f"--workdir={workdir}")
+        cmd += _config_flags(args.config, point_overrides)
         env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
         print(f"[sweep] {workdir.name} on GPU {gpu}", flush=True)
         running.append((subprocess.Popen(cmd, env=env), gpu, workdir.name))

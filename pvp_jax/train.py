@@ -215,6 +215,8 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   if primary:
     if resume:
       print(f"[pvp_jax] resumed {workdir} at iteration {start}")
+      if start < int(config.num_iterations):   # a finished run given more iterations
+        (workdir / DONE_FILE).unlink(missing_ok=True)
     (workdir / CONFIG_FILE).write_text(run_config(config).to_json_best_effort(indent=2))
     (workdir / RUN_INFO_FILE).write_text(json.dumps({
         "pvp_jax_version": pvp_jax.__version__, "git_commit": git_commit(pathlib.Path(

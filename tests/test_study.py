@@ -24,6 +24,12 @@ def test_a_question_trains_every_point_to_the_same_budget_and_resumes(tmp_path, 
     assert max(r["env_steps"] for r in records) == 2 * 64 * 16
   assert study.main(args) == 0
   assert capsys.readouterr().out.count("finished, skipped") == 3
+  # A larger budget later: every point continues from its checkpoint to 3 iterations.
+  args[args.index("--env-steps") + 1] = "2500"
+  assert study.main(args) == 0
+  for point in points:
+    records = read_metrics(tmp_path / "lambda_pointmass" / point)
+    assert [r["iteration"] for r in records if r["seed"] == 0] == [0, 1, 2]
 
 
 def test_bad_study_arguments_fail_in_one_line(tmp_path, capsys):
