@@ -1,5 +1,5 @@
-"""LimX Oli velocity tracking for the robot: the recipe of the shipped policy
-(robots/oli/policies), tuned to track every command direction closely.
+"""LimX Oli velocity tracking for the robot: the paper's task, tuned to track every
+command direction closely (forward, backward, lateral, turning, standing).
 
     python -m pvp_jax.train --config experiments/velocity_deploy.py --config.srl.method=pvp
 
