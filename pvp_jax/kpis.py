@@ -106,16 +106,16 @@ def compute_kpis(records: dict, ctrl_dt: float, settle_steps: int = 0
   if "termination/nonfinite" in metrics:
     nonfinite |= metrics["termination/nonfinite"] > 0
   episodes = done.sum() + num_envs - done[-1].sum()
-  alive_mean = lambda x: float((x * alive).sum() / max(alive.sum(), 1))  # noqa: E731
+  # over the steps that did not end an episode, from step `start` on
+  alive_mean = lambda x, start=0: float(  # noqa: E731
+      (x[start:] * alive[start:]).sum() / max(alive[start:].sum(), 1))
   torque = alive_mean(np.asarray(records["abs_torque"])) if "abs_torque" in records else None
   held = {}
   if "base_vel" in records and "command" in records:
     vel, cmd = (np.asarray(records[k], np.float64) for k in ("base_vel", "command"))
-    vel, cmd, live = vel[settle_steps:], cmd[settle_steps:], alive[settle_steps:]
-    live_mean = lambda x: float((x * live).sum() / max(live.sum(), 1))  # noqa: E731
-    held = {"forward_vel_error": live_mean(np.abs(vel[..., 0] - cmd[..., 0])),
-            "lateral_vel_error": live_mean(np.abs(vel[..., 1] - cmd[..., 1])),
-            **{name: live_mean(vel[..., i]) for i, name in enumerate(ACHIEVED)}}
+    held = {"forward_vel_error": alive_mean(np.abs(vel[..., 0] - cmd[..., 0]), settle_steps),
+            "lateral_vel_error": alive_mean(np.abs(vel[..., 1] - cmd[..., 1]), settle_steps),
+            **{name: alive_mean(vel[..., i], settle_steps) for i, name in enumerate(ACHIEVED)}}
   mimic = {}
   if "kpi/clip_completed" in metrics:   # motion imitation
     completed = float(metrics["kpi/clip_completed"].sum())

@@ -30,10 +30,16 @@ from pvp_jax import config as config_lib
 from pvp_jax.checkpoint import leaf_manifest, manifest_mismatch
 
 POLICY_FILE = "policy.msgpack"
+
 FORMAT = "pvp_jax.policy"
 FORMAT_VERSION = 1
 _META_KEYS = ("format", "format_version", "pvp_jax_version", "env_name", "algorithm",
               "config_json", "proprio_dim", "action_dim", "pvp_slot", "seed", "params")
+
+
+def policy_file(seed: int) -> str:
+  """The file name of seed `seed`'s policy in a run folder: POLICY_FILE for seed 0."""
+  return POLICY_FILE if seed == 0 else POLICY_FILE.replace(".msgpack", f"_seed{seed}.msgpack")
 
 
 class PolicyError(ValueError):

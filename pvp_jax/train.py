@@ -39,7 +39,7 @@ from pvp_jax import config as config_lib
 from pvp_jax import distributed
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
 from pvp_jax.logger import DiscardLogger, Progress, RunLogger, git_commit, to_scalars
-from pvp_jax.policy import POLICY_FILE, save_policy
+from pvp_jax.policy import policy_file, save_policy
 
 CONFIG_FILE = "config.json"
 # JAX's persistent compilation cache: a rerun, resume or sweep point with the same
@@ -300,10 +300,6 @@ def write_policy(workdir: pathlib.Path, trainer, state) -> None:
     state = state.replace(learner=jax.device_get(state.learner))
     for seed in range(trainer.num_seeds):
       save_policy(workdir / policy_file(seed), trainer, state, seed=seed)
-
-
-def policy_file(seed: int) -> str:
-  return POLICY_FILE if seed == 0 else POLICY_FILE.replace(".msgpack", f"_seed{seed}.msgpack")
 
 
 def compilation_cache_folder(path: str | None) -> str | None:
