@@ -12,6 +12,9 @@ half of a lateral one. This recipe changes three things and nothing else:
   still pay;
 - a lateral command range wider than the one the policy is checked on, so that the
   checked commands lie inside what it trained on rather than at its edge.
+
+It trained the shipped policy robots/oli/policies/velocity_pvp (its README: the command
+and how it tracks each command direction).
 """
 
 from experiments import velocity
