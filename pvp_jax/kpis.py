@@ -15,8 +15,12 @@ KPIs, per physics (means over all envs and control steps unless said otherwise):
                                 lateral_vel and yaw_rate (the achieved means, reported
                                 only)
   (motion imitation only)
-  success_rate           -      mimic: episodes that reach their clip's end / episodes
-                                that ended (clip ends and terminations)
+  success_rate           -      mimic: envs whose first episode reaches its clip's end /
+                                envs whose first episode ended in the window (each env
+                                counts once, so a clip that fails early and restarts
+                                many times weighs no more than one tracked to its end;
+                                the evaluator starts every episode at its clip's first
+                                frame)
   joint_pos_error        rad    mimic: mean |q - q_ref| (kpi/joint_pos_error)
   keypoint_error_mm      mm     mimic: mean keypoint distance from the reference, world
                                 frame (kpi/keypoint_error); _local_mm: relative to the pelvis
@@ -118,10 +122,11 @@ def compute_kpis(records: dict, ctrl_dt: float, settle_steps: int = 0
             **{name: alive_mean(vel[..., i], settle_steps) for i, name in enumerate(ACHIEVED)}}
   mimic = {}
   if "kpi/clip_completed" in metrics:   # motion imitation
-    completed = float(metrics["kpi/clip_completed"].sum())
-    ended = completed + float(falls.sum())
+    first_end = done.argmax(axis=0)   # each env's first episode end (0 if none)
+    ended = done.any(axis=0)
+    completed = metrics["kpi/clip_completed"][first_end, np.arange(num_envs)] > 0
     mm = lambda key: 1e3 * float(metrics[key].mean())  # noqa: E731
-    mimic = {"success_rate": completed / ended if ended > 0 else None,
+    mimic = {"success_rate": float(completed[ended].mean()) if ended.any() else None,
              "joint_pos_error": mean("kpi/joint_pos_error"),
              "keypoint_error_mm": mm("kpi/keypoint_error"),
              "keypoint_error_local_mm": mm("kpi/keypoint_error_local"),
@@ -144,18 +149,21 @@ def compute_kpis(records: dict, ctrl_dt: float, settle_steps: int = 0
 
 def per_clip_kpis(records: dict, clip_names: Sequence[str], ctrl_dt: float
                   ) -> dict[str, dict[str, float | None]]:
-  """`compute_kpis` over the steps of each clip (motion imitation), with the seconds
-  each clip was played."""
+  """`compute_kpis` over the envs that play each clip (motion imitation; the evaluator
+  gives every env one clip for the whole run), with the seconds each clip was played."""
   clips = np.asarray(records["clip"])
+  if (clips != clips[:1]).any():
+    raise ValueError("per_clip_kpis: an env changed clips during the run; the evaluator "
+                     "assigns each env one clip")
   out = {}
   for c, name in enumerate(clip_names):
-    steps = clips == c
-    if not steps.any():
+    envs = clips[0] == c
+    if not envs.any():
       out[name] = {"seconds": 0.0}
       continue
-    picked = jax.tree.map(lambda x: np.asarray(x)[steps][:, None], records)
+    picked = jax.tree.map(lambda x: np.asarray(x)[:, envs], records)
     kpis = compute_kpis({k: v for k, v in picked.items() if k != "clip"}, ctrl_dt)
-    out[name] = {"seconds": float(steps.sum() * ctrl_dt),
+    out[name] = {"seconds": float(clips[:, envs].size * ctrl_dt),
                  **{k: kpis[k] for k in ("success_rate", "keypoint_error_mm",
                                          "keypoint_error_local_mm", "joint_pos_error")}}
   return out

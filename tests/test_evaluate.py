@@ -328,6 +328,31 @@ def test_settle_leaves_the_start_out_of_the_tracking_errors_only():
   assert settled["falls_per_env_minute"] == whole["falls_per_env_minute"] > 0
 
 
+def test_mimic_success_counts_each_envs_first_episode():
+  """Three envs x 8 steps, env i playing clip i: env 0 falls at every other step and
+  completes its clip at the end, env 1 completes its clip at step 3, env 2's episode
+  never ends. Counting episodes would give 2 of 6; each env's first episode gives 1 of 2."""
+  fall = np.zeros((8, 3))
+  fall[[1, 3, 5], 0] = 1.0
+  completed = np.zeros((8, 3))
+  completed[[7, 3], [0, 1]] = 1.0
+  done = fall + completed
+  shape = done.shape
+  records = {"reward": np.zeros(shape), "done": done, "truncation": completed,
+             "action_nonfinite": np.zeros(shape, bool),
+             "metrics": {"termination/fall": fall, "kpi/clip_completed": completed,
+                         **{k: np.full(shape, 0.1) for k in (
+                             "kpi/joint_pos_error", "kpi/keypoint_error",
+                             "kpi/keypoint_error_local", "kpi/feet_distance_error")}},
+             "clip": np.broadcast_to(np.arange(3), shape)}
+  kpis = evaluate.compute_kpis({k: v for k, v in records.items() if k != "clip"}, 0.1)
+  assert kpis["success_rate"] == pytest.approx(0.5)
+  per_clip = evaluate.per_clip_kpis(records, ("a", "b", "c", "unplayed"), 0.1)
+  assert [per_clip[c]["success_rate"] for c in "abc"] == [0.0, 1.0, None]
+  assert per_clip["b"]["seconds"] == pytest.approx(0.8)
+  assert per_clip["unplayed"] == {"seconds": 0.0}
+
+
 def _steady_records(lin_vel_error: np.ndarray) -> dict:
   """Records of envs that never end, with a per-step lin_vel_error [T, N]."""
   shape = lin_vel_error.shape
