@@ -1,5 +1,5 @@
-"""Shared test configuration: CPU-only JAX, the gpu and warp markers, the ../shared
-reference folder."""
+"""Shared test configuration: CPU-only JAX, the gpu and warp markers, xdist groups, the
+../shared reference folder."""
 
 import os
 import pathlib
@@ -26,8 +26,20 @@ def _has_warp() -> bool:
   return physics.warp_installed()
 
 
+# Modules whose module fixtures compile for minutes (a trainer per method, an Oli env, an
+# evaluation run): under `pytest -n 2 --dist loadgroup` each module's tests share one
+# worker, so each such fixture is built once rather than once per worker.
+SHARED_FIXTURE_MODULES = ("test_training", "test_velocity_env", "test_evaluate",
+                          "test_export", "test_mimic")
+
+
 def pytest_collection_modifyitems(config, items):
-  """Skips `gpu` tests without a GPU and `warp` tests without MuJoCo Warp (warp-lang)."""
+  """Skips `gpu` tests without a GPU and `warp` tests without MuJoCo Warp (warp-lang);
+  groups the tests of each of SHARED_FIXTURE_MODULES on one xdist worker."""
+  for item in items:
+    module = item.module.__name__.rsplit(".", 1)[-1] if item.module else ""
+    if module in SHARED_FIXTURE_MODULES:
+      item.add_marker(pytest.mark.xdist_group(module))
   needs = {"gpu": (_has_gpu, "needs a GPU"),
            "warp": (_has_warp, "physics.impl='warp' needs warp-lang")}
   for marker, (available, reason) in needs.items():

@@ -331,18 +331,19 @@ OLI = "LimX-Oli-31dof-Velocity"
 
 
 # The methods whose learner reads the humanoid's observation layout by name or by view
-# (PvP's privileged term, the proprio-only critic, the student's proprio input); the
-# others take the same vectors, and their learners run on PointMass above and, for the
-# SRL methods, build on the mimic task (tests/test_mimic.py).
-LAYOUT_METHODS = ("pvp", "tsd", "symmetric")
+# (the proprio-only critic, the student's proprio input); PvP's privileged term by name
+# reaches the learner in the Oli CLI smoke run (tests/test_cli.py) and the Oli export
+# tests; the others take the same vectors, and their learners run on PointMass above
+# and, for the SRL methods, build on the mimic task (tests/test_mimic.py).
+LAYOUT_METHODS = ("tsd", "symmetric")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", LAYOUT_METHODS)
 def test_layout_methods_run_on_the_oli_velocity_env(method):
   """2 iterations of 2 envs x 4 steps on the MJX humanoid (about a minute each on CPU,
-  mostly the MJX compile): observation layouts, domain randomisation and PvP's
-  'base_lin_vel' term by name all reach the learner."""
+  mostly the MJX compile): observation layouts and domain randomisation reach the
+  learner."""
   if OLI not in envs.registered():
     pytest.skip(f"{OLI} is not registered")
   cfg = tiny_config(method, num_envs=2, num_steps=4)
@@ -356,9 +357,6 @@ def test_layout_methods_run_on_the_oli_velocity_env(method):
   assert np.all(metrics["learner/nonfinite_skips"] == 0)
   for key in ("ppo/lr", "env/kpi/lin_vel_error", "reward/raw_mean"):
     assert np.all(np.isfinite(metrics[key])), key
-  if method == "pvp":
-    assert trainer.net.actor_dim == trainer.proprio_dim + 3
-    assert np.all(np.isfinite(metrics["srl/loss"])) and np.all(metrics["srl/loss"] != 0)
   action = trainer.policy_fn(trainer.deploy_params(state))(jnp.zeros(trainer.proprio_dim))
   assert action.shape == (31,)
 
