@@ -14,6 +14,9 @@ from typing import Any, Mapping
 import numpy as np
 
 METRICS_FILE = "metrics.jsonl"
+# One line per train.run call on the workdir: when it started, its iterations and its
+# wall-clock seconds (build, compile, training, checkpoints).
+WALL_CLOCK_FILE = "wall_clock.jsonl"
 
 
 def to_scalars(metrics: Mapping[str, Any]) -> dict[str, float]:
@@ -113,6 +116,23 @@ def read_metrics(workdir: str | os.PathLike) -> list[dict[str, float]]:
         break
       raise ValueError(f"{path}: line {number} is not JSON ({e})") from e
   return records
+
+
+def append_wall_clock(workdir: str | os.PathLike, started: str, seconds: float,
+                      from_iteration: int, to_iteration: int) -> None:
+  with open(pathlib.Path(workdir) / WALL_CLOCK_FILE, "a") as f:
+    f.write(json.dumps({"started": started, "seconds": round(seconds, 3),
+                        "from_iteration": from_iteration, "to_iteration": to_iteration}) + "\n")
+
+
+def wall_clock_seconds(workdir: str | os.PathLike) -> float | None:
+  """The wall-clock seconds of every train.run call on `workdir` (a run stopped and
+  resumed counts each part); None for a workdir without the file."""
+  path = pathlib.Path(workdir) / WALL_CLOCK_FILE
+  if not path.exists():
+    return None
+  return float(sum(json.loads(line)["seconds"] for line in path.read_text().splitlines()
+                   if line.strip()))
 
 
 class Progress:

@@ -6,6 +6,8 @@ SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with
 long-format `metrics.jsonl` of pvp_jax.logger. The summary compares runs over the env
 steps that all of them reached (a run stopped early would otherwise have its final value
 and AUC taken earlier in training than the others'); the plots show every run whole.
+Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
+(build, compile, training, checkpoints; every part of a stopped and resumed run).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import NoReturn, Sequence
 
 import numpy as np
 
-from pvp_jax.logger import METRICS_FILE, read_metrics
+from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
 
 X_KEY = "env_steps"
 DEFAULT_METRIC = "episode/return"
@@ -120,7 +122,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   if not args.sweep_dir.is_dir():
     _usage_error(f"sweep_dir {args.sweep_dir} is not a folder")
   try:
-    runs = {name: read_metrics(path) for name, path in find_runs(args.sweep_dir).items()}
+    paths = find_runs(args.sweep_dir)
+    runs = {name: read_metrics(path) for name, path in paths.items()}
   except FileNotFoundError as e:
     _usage_error(str(e))
   lacking = [name for name, records in runs.items()
@@ -147,8 +150,10 @@ def main(argv: Sequence[str] | None = None) -> int:
   rows = []
   for name, records in runs.items():
     x, y = main_curves[name]
+    seconds = wall_clock_seconds(paths[name])
     row = {"run": name, **summarize(x, y, args.threshold, until=shared_end),
-           "run_env_steps": float(x[-1]) if len(x) else float("nan")}
+           "run_env_steps": float(x[-1]) if len(x) else float("nan"),
+           "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
     for kpi in kpis:
       try:
         row[kpi] = summarize(*curves(records, kpi), None, until=shared_end)["final_mean"]

@@ -38,7 +38,8 @@ import pvp_jax
 from pvp_jax import config as config_lib
 from pvp_jax import distributed
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
-from pvp_jax.logger import DiscardLogger, Progress, RunLogger, git_commit, to_scalars
+from pvp_jax.logger import (DiscardLogger, Progress, RunLogger, append_wall_clock, git_commit,
+                            to_scalars)
 from pvp_jax.policy import policy_file, save_policy
 
 CONFIG_FILE = "config.json"
@@ -206,6 +207,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
   primary = distributed.is_primary()
+  started, clock = time.strftime("%Y-%m-%dT%H:%M:%S"), time.monotonic()
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   trainer = make_trainer(config)
@@ -223,7 +225,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
             __file__).parent), "jax_version": jax.__version__,
         "num_processes": jax.process_count(),
         "devices": [str(d) for d in jax.devices()], "argv": sys.argv,
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=2))
+        "started": started}, indent=2))
     logger = RunLogger(workdir, tensorboard=bool(config.log.tensorboard),
                        wandb=bool(config.log.wandb), wandb_project=config.log.wandb_project,
                        wandb_mode=config.log.wandb_mode, run_name=workdir.name,
@@ -247,6 +249,9 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
 
   stopped = False
   with contextlib.ExitStack() as cleanup:
+    if primary:   # last out: after the final checkpoint is written
+      cleanup.callback(lambda: append_wall_clock(workdir, started, time.monotonic() - clock,
+                                                 start, iteration))
     cleanup.callback(checkpointer.close)
     cleanup.callback(logger.close)
     cleanup.callback(bar.close)

@@ -18,7 +18,7 @@ from envs import velocity
 from pvp_jax import config as config_lib
 from pvp_jax import plot, sweep, train
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
-from pvp_jax.logger import read_metrics
+from pvp_jax.logger import read_metrics, wall_clock_seconds
 from pvp_jax.training import make_trainer
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -127,6 +127,10 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   saved.num_iterations = 4
   train.run(config_lib.resolve(saved), part, resume=True, progress=False)
   assert _records(part) == records
+  clock = [json.loads(line) for line in (part / "wall_clock.jsonl").read_text().splitlines()]
+  assert [(c["from_iteration"], c["to_iteration"]) for c in clock] == [(0, 2), (2, 4)]
+  assert wall_clock_seconds(part) == pytest.approx(sum(c["seconds"] for c in clock))
+  assert all(c["seconds"] > 0 for c in clock)
 
   # A corrupted latest checkpoint is reported, and the older one is left intact.
   for f in glob.glob(str(part / "checkpoints" / "4" / "**"), recursive=True):
@@ -295,6 +299,9 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
   summary = (tmp_path / "plots" / "summary.md").read_text()
   assert "srl.coef=0.1" in summary and "srl.coef=0.5" in summary
+  with open(tmp_path / "plots" / "summary.csv") as f:
+    minutes = [float(row["wall_clock_min"]) for row in csv.DictReader(f)]
+  assert len(minutes) == 2 and all(m > 0 for m in minutes)
 
 
 def test_sigterm_stops_an_in_process_sweep_before_its_next_point(tmp_path):
