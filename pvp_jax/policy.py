@@ -30,7 +30,6 @@ from pvp_jax import config as config_lib
 from pvp_jax.checkpoint import leaf_manifest, manifest_mismatch
 
 POLICY_FILE = "policy.msgpack"
-
 FORMAT = "pvp_jax.policy"
 FORMAT_VERSION = 1
 _META_KEYS = ("format", "format_version", "pvp_jax_version", "env_name", "algorithm",

@@ -18,7 +18,7 @@ from envs import velocity
 from pvp_jax import config as config_lib
 from pvp_jax import plot, sweep, train
 from pvp_jax.checkpoint import Checkpointer, CheckpointError
-from pvp_jax.logger import read_metrics, wall_clock_seconds
+from pvp_jax.logger import WALL_CLOCK_FILE, read_metrics, wall_clock_seconds
 from pvp_jax.training import make_trainer
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -127,7 +127,7 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   saved.num_iterations = 4
   train.run(config_lib.resolve(saved), part, resume=True, progress=False)
   assert _records(part) == records
-  clock = [json.loads(line) for line in (part / "wall_clock.jsonl").read_text().splitlines()]
+  clock = [json.loads(line) for line in (part / WALL_CLOCK_FILE).read_text().splitlines()]
   assert [(c["from_iteration"], c["to_iteration"]) for c in clock] == [(0, 2), (2, 4)]
   assert wall_clock_seconds(part) == pytest.approx(sum(c["seconds"] for c in clock))
   assert all(c["seconds"] > 0 for c in clock)

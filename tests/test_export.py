@@ -73,6 +73,7 @@ def oli(tmp_path_factory):
                               "normalize_observations": True})
   trainer = make_trainer(config)
   assert trainer.pvp_slot_size > 0 and config.network.compute_dtype == "bfloat16"
+  assert trainer.net.actor_dim == trainer.proprio_dim + 3   # PvP's base_lin_vel slot, by name
   rng = np.random.default_rng(0)
   params = jax.tree.map(lambda s: (0.1 * rng.standard_normal(s.shape)).astype(s.dtype),
                         policy.param_spec(trainer))
