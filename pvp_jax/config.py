@@ -380,6 +380,18 @@ def with_method_defaults(config: ml_collections.ConfigDict) -> ml_collections.Co
   return c
 
 
+def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
+  """Whether `key` changes nothing in what `config` trains: the SRL settings of a run
+  without an SRL loss, another method's section, the TSD settings of a PPO run. A sweep
+  point that differs from another only in such keys is the same run, trained once."""
+  if key.startswith("srl.") and key != "srl.method":
+    if config.srl.method == "none":
+      return True
+    section = key.split(".")[1]
+    return section in SRL_METHODS and section != config.srl.method
+  return key.startswith("tsd.") and config.algorithm != "tsd"
+
+
 def _tiny_networks(c: ml_collections.ConfigDict) -> None:
   """Tiny networks and SRL heads, a one-iteration TSD teacher phase."""
   c.network.policy_encoder = c.network.value_encoder = (32, 16)

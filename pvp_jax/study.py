@@ -99,7 +99,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   if not args.dry_run:
     return sweep.main(forwarded)
   try:
-    points, configs, _ = sweep.checked_points(sweep.build_parser().parse_args(forwarded))
+    points, configs, _, same_runs = sweep.checked_points(
+        sweep.build_parser().parse_args(forwarded))
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
   print(f"{PROG} {args.question} --task {args.task}: {QUESTIONS[args.question].about}")
@@ -108,6 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     steps = config.num_iterations * config.num_envs * config.num_steps
     print(f"  {sweep.point_name(point)}: {config.num_iterations} iterations, "
           f"{steps / 1e6:.1f}M env steps x {config.num_seeds} seeds")
+  for line in same_runs:
+    print(f"  {line}")
   return 0
 
 

@@ -27,6 +27,7 @@ import sys
 import time
 from typing import Any, Sequence
 
+from pvp_jax import config as config_lib
 from pvp_jax import train
 from pvp_jax.config import ConfigError
 
@@ -71,8 +72,10 @@ def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
 
 
 def checked_points(args: argparse.Namespace):
-  """(points, their resolved configs, each point's overrides); every point's config is
-  loaded before anything runs, so a typo fails in seconds."""
+  """(points, their resolved configs, each point's overrides, the points dropped as the
+  same run as an earlier one); every point's config is loaded before anything runs, so a
+  typo fails in seconds. A point keeps only the grid keys that change its run
+  (`config.is_inert`): PPO in a grid over srl.interval is one point, `srl.method=none`."""
   if args.seeds < 1:
     raise ConfigError(f"--seeds got {args.seeds}; allowed: an integer >= 1")
   if args.jobs < 1:
@@ -82,7 +85,7 @@ def checked_points(args: argparse.Namespace):
   points = grid_points(args.grid)
   common = {k: parse_value(v) for k, v in (parse_assignment(s, "--set") for s in args.set)}
   common["num_seeds"] = args.seeds
-  configs, overrides = [], []
+  kept, configs, overrides, same_runs = [], [], [], []
   for point in points:
     try:
       point_overrides = {**common, **point}
@@ -95,9 +98,14 @@ def checked_points(args: argparse.Namespace):
       if not point:
         raise
       raise ConfigError(f"point {point_name(point)}: {e}") from e
+    effective = {k: v for k, v in point.items() if not config_lib.is_inert(config, k)}
+    if effective != point and effective in kept:
+      same_runs.append(f"{point_name(point)}: the same run as {point_name(effective)}")
+      continue
+    kept.append(effective)
     configs.append(config)
     overrides.append(point_overrides)
-  return points, configs, overrides
+  return kept, configs, overrides, same_runs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -124,9 +132,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
   args = build_parser().parse_args(argv)
   try:
-    points, configs, overrides = checked_points(args)
+    points, configs, overrides, same_runs = checked_points(args)
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
+  for line in same_runs:
+    print(f"[sweep] {line}, skipped")
 
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []

@@ -2,7 +2,7 @@
 
 import pytest
 
-from pvp_jax import study
+from pvp_jax import config, study
 from pvp_jax.logger import read_metrics
 
 
@@ -40,3 +40,19 @@ def test_bad_study_arguments_fail_in_one_line(tmp_path, capsys):
     study.main(["lambda", "--task", "pointmass", "--env-steps", "0", "--dry-run"])
   assert e.value.code == 2
   assert "--env-steps got 0" in capsys.readouterr().err
+
+
+def test_points_that_differ_only_in_keys_their_run_ignores_are_one_run(capsys):
+  # PPO has no SRL loss, so its srl.interval changes nothing: the methods grid trains it
+  # once, named without the interval, and says which point it stands for.
+  assert study.main(["methods", "--task", "pointmass", "--set", "cpu_fallback=False",
+                     "--dry-run"]) == 0
+  out = capsys.readouterr().out
+  names = [line.split(":")[0].strip() for line in out.splitlines() if "iterations" in line]
+  assert names[0] == "srl.method=none"
+  assert len(names) == 1 + 4 * 2            # PPO + each SRL method at T = 1 and T = 50
+  assert "srl.method=none__srl.interval=50: the same run as srl.method=none" in out
+  assert not config.is_inert(config.default_config(), "srl.method")
+  pvp = config.with_method_defaults(config.tiny_config("pvp"))
+  assert not config.is_inert(pvp, "srl.interval") and not config.is_inert(pvp, "srl.pvp.loss_scale")
+  assert config.is_inert(pvp, "srl.vae.beta") and config.is_inert(pvp, "tsd.student_lr")
