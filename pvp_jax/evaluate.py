@@ -488,7 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help=f"pass if |mjx - ref| <= max(ABS, REL*|ref|); defaults: "
                       f"{ {k: list(v) for k, v in DEFAULT_TOLERANCES.items()} }")
   p.add_argument("--out", type=pathlib.Path, default=None,
-                 help=f"JSON result (default: {DEFAULT_OUT} beside the policy file)")
+                 help=f"JSON result (default: {DEFAULT_OUT} in the policy's run folder, "
+                      "else in the working directory)")
   p.add_argument("--trajectories", type=pathlib.Path, default=None,
                  help="also write <field>_<physics> arrays [T, N, ...] to this .npz: qpos, "
                       "qvel after each control step, the ctrl held during it, obs (the "
@@ -501,6 +502,16 @@ def build_parser() -> argparse.ArgumentParser:
                       "drawn over it")
   p.add_argument("--strict", action="store_true", help="exit 1 when a verdict fails")
   return p
+
+
+def default_out(source: pathlib.Path) -> pathlib.Path:
+  """Beside a run's policy (its folder holds the run's config), so the result stays with
+  the run; a shipped or downloaded policy's folder is left as it is."""
+  from pvp_jax.train import CONFIG_FILE  # noqa: PLC0415
+
+  if (source.parent / CONFIG_FILE).exists():
+    return source.parent / DEFAULT_OUT
+  return pathlib.Path(DEFAULT_OUT)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -545,7 +556,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   except (ConfigError, PolicyError, MotionError) as e:
     exit_with_usage_error(parser.prog, e)
   trajectories = result.pop("trajectories", None)
-  out = args.out or source.parent / DEFAULT_OUT
+  out = args.out or default_out(source)
   out.parent.mkdir(parents=True, exist_ok=True)
   out.write_text(json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
   if trajectories is not None:
