@@ -99,7 +99,7 @@ def checked_points(args: argparse.Namespace):
         raise
       raise ConfigError(f"point {point_name(point)}: {e}") from e
     effective = {k: v for k, v in point.items() if not config_lib.is_inert(config, k)}
-    if effective != point and effective in kept:
+    if effective in kept:
       same_runs.append(f"{point_name(point)}: the same run as {point_name(effective)}")
       continue
     kept.append(effective)
