@@ -1,6 +1,7 @@
 """Learning curves (mean +- std over seeds, shaded) and a summary table for a sweep.
 
     python -m pvp_jax.plot SWEEP_DIR [--metric episode/return] [--terms] [--threshold X]
+        [--baseline srl.method=none] [--column env/reward/action_smoothness]
 
 SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with the
 long-format `metrics.jsonl` of pvp_jax.logger. The summary compares runs over the env
@@ -8,6 +9,13 @@ steps that all of them reached (a run stopped early would otherwise have its fin
 and AUC taken earlier in training than the others'); the plots show every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
 (build, compile, training, checkpoints; every part of a stopped and resumed run).
+
+With `--baseline RUN` each run's final value is compared with the baseline's: the
+difference of the seed means with a 95% percentile bootstrap interval (seeds resampled
+within each run), and a verdict that calls a run higher or lower only where that interval
+excludes 0. With 3 seeds a run has 10 distinct resamples, so the interval is coarse:
+it decides nothing that the seeds themselves do not separate. The summary also gives the
+env steps each run took to reach the baseline's final value.
 """
 
 from __future__ import annotations
@@ -72,8 +80,7 @@ def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None,
     out = {"final_mean": nan, "final_std": nan, "auc": nan, "num_seeds": int(y.shape[0]),
            "env_steps": nan}
     return out if threshold is None else {**out, "steps_to_threshold": nan}
-  tail = max(1, len(x) // 10)
-  final = y[:, -tail:].mean(axis=1)
+  final = final_values(x, y)
   mean = y.mean(axis=0)
   span = float(x[-1] - x[0]) if len(x) > 1 else 1.0
   auc = float(np.trapezoid(mean, x) / span) if len(x) > 1 else float(mean[0])
@@ -83,6 +90,33 @@ def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None,
     hit = np.nonzero(mean >= threshold)[0]
     out["steps_to_threshold"] = float(x[hit[0]]) if hit.size else float("nan")
   return out
+
+
+def bootstrap_difference(run: np.ndarray, baseline: np.ndarray, resamples: int = 10000,
+                         seed: int = 0) -> tuple[float, float, float]:
+  """(mean(run) - mean(baseline), and its 95% percentile bootstrap interval) over the
+  seeds' final values, seeds resampled with replacement within each run."""
+  rng = np.random.default_rng(seed)
+  run, baseline = np.asarray(run, float), np.asarray(baseline, float)
+  draws = (rng.choice(run, (resamples, run.size)).mean(axis=1)
+           - rng.choice(baseline, (resamples, baseline.size)).mean(axis=1))
+  low, high = np.percentile(draws, [2.5, 97.5])
+  return float(run.mean() - baseline.mean()), float(low), float(high)
+
+
+def verdict(low: float, high: float) -> str:
+  if low > 0:
+    return "higher"
+  if high < 0:
+    return "lower"
+  return "within the seed spread"
+
+
+def final_values(x: np.ndarray, y: np.ndarray, until: float = np.inf) -> np.ndarray:
+  """Each seed's final value (its mean over the last 10% of iterations up to `until`), as
+  `summarize` takes it."""
+  y = y[:, x <= until]
+  return y[:, -max(1, y.shape[1] // 10):].mean(axis=1) if y.shape[1] else np.full(len(y), np.nan)
 
 
 def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) -> None:
@@ -116,6 +150,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="also plot every reward term and KPI")
   parser.add_argument("--threshold", type=float, default=None,
                       help="report env steps until the mean curve reaches this value")
+  parser.add_argument("--baseline", default=None, metavar="RUN",
+                      help="compare every run's final value with this run's (e.g. "
+                      "srl.method=none): difference, bootstrap interval, verdict, and env "
+                      "steps to reach the baseline's final value")
+  parser.add_argument("--column", action="append", default=[], metavar="METRIC",
+                      help="also give this metric's final value in the summary (e.g. "
+                      "env/reward/action_smoothness); KPIs are always given")
   parser.add_argument("--out", type=pathlib.Path, default=None,
                       help="output folder (default: SWEEP_DIR/plots)")
   args = parser.parse_args(argv)
@@ -126,12 +167,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     runs = {name: read_metrics(path) for name, path in paths.items()}
   except FileNotFoundError as e:
     _usage_error(str(e))
-  lacking = [name for name, records in runs.items()
-             if not any(args.metric in r for r in records)]
-  if lacking:
-    shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))
-    _usage_error(f"--metric {args.metric!r} is not in the metrics of the runs {lacking}; "
-                 f"allowed: one of {sorted(shared)}")
+  shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))
+  for flag, metric in [("--metric", args.metric)] + [("--column", c) for c in args.column]:
+    if metric not in shared:
+      lacking = [name for name, records in runs.items() if not any(metric in r for r in records)]
+      _usage_error(f"{flag} {metric!r} is not in the metrics of the runs {lacking}; "
+                   f"allowed: one of {sorted(shared)}")
+  if args.baseline is not None and args.baseline not in runs:
+    _usage_error(f"--baseline {args.baseline!r} is not a run of {args.sweep_dir}; "
+                 f"allowed: one of {sorted(runs)}")
   out = args.out or args.sweep_dir / "plots"
   out.mkdir(parents=True, exist_ok=True)
 
@@ -147,6 +191,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                  if k.startswith(KPI_PREFIX)})
   main_curves = {name: curves(records, args.metric) for name, records in runs.items()}
   shared_end = min((float(x[-1]) for x, _ in main_curves.values() if len(x)), default=np.inf)
+  baseline_final = None
+  if args.baseline is not None:
+    baseline_final = final_values(*main_curves[args.baseline], until=shared_end)
   rows = []
   for name, records in runs.items():
     x, y = main_curves[name]
@@ -154,11 +201,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     row = {"run": name, **summarize(x, y, args.threshold, until=shared_end),
            "run_env_steps": float(x[-1]) if len(x) else float("nan"),
            "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
-    for kpi in kpis:
+    if baseline_final is not None:
+      diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
+      row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
+                 verdict=verdict(low, high),
+                 steps_to_baseline_final=summarize(
+                     x, y, float(baseline_final.mean()))["steps_to_threshold"])
+    for metric in (*args.column, *kpis):
       try:
-        row[kpi] = summarize(*curves(records, kpi), None, until=shared_end)["final_mean"]
+        row[metric] = summarize(*curves(records, metric), None, until=shared_end)["final_mean"]
       except KeyError:
-        row[kpi] = float("nan")
+        row[metric] = float("nan")
     rows.append(row)
   columns = list(dict.fromkeys(k for row in rows for k in row))
   with open(out / "summary.csv", "w", newline="") as f:
@@ -170,7 +223,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     lines.append("| " + " | ".join(
         f"{row.get(c, ''):.4g}" if isinstance(row.get(c), float) else str(row.get(c, ""))
         for c in columns) + " |")
-  (out / "summary.md").write_text(f"metric: `{args.metric}`\n\n" + "\n".join(lines) + "\n")
+  header = f"metric: `{args.metric}`"
+  if args.baseline is not None:
+    header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
+               "95% bootstrap interval over seeds)")
+  (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
   print(f"plots and summary written to {out}")
   return 0

@@ -105,3 +105,27 @@ def test_plot_curves_and_summary(tmp_path):
   assert float(summary["a"]["run_env_steps"]) == 1000.0
   assert float(summary["a"]["final_mean"]) == float(summary["c"]["final_mean"]) == 4.5
   assert float(summary["a"]["auc"]) == pytest.approx(float(summary["c"]["auc"]))
+
+
+def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
+  lo, hi = plot.bootstrap_difference([2.0, 2.1, 2.2], [1.0, 1.1, 1.2])[1:]
+  assert plot.verdict(lo, hi) == "higher" and 0.8 <= lo < 1.0 < hi <= 1.2
+  assert plot.verdict(*plot.bootstrap_difference([1.0, 3.0, 2.0], [2.5, 1.5, 2.0])[1:]) == (
+      "within the seed spread")
+  # Seeds of "b" end at 18 and 19 (slope 2), of "a" at 9 and 10: b is higher; "a" is the
+  # baseline and within its own spread.
+  _write_run(tmp_path / "a", seeds=2, slope=1.0)
+  _write_run(tmp_path / "b", seeds=2, slope=2.0)
+  assert plot.main([str(tmp_path), "--baseline", "a", "--column", "env/reward/alive"]) == 0
+  with open(tmp_path / "plots" / "summary.csv") as f:
+    summary = {row["run"]: row for row in csv.DictReader(f)}
+  assert summary["b"]["verdict"] == "higher" and summary["a"]["verdict"] == "within the seed spread"
+  assert float(summary["b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
+  # b's seed mean (2 it + 0.5) first reaches a's final 9.5 at iteration 5: 600 env steps.
+  assert float(summary["b"]["steps_to_baseline_final"]) == 600.0
+  assert float(summary["a"]["env/reward/alive"]) == pytest.approx(0.1)
+  assert "baseline: `a`" in (tmp_path / "plots" / "summary.md").read_text()
+  for bad in (["--baseline", "c"], ["--column", "env/reward/nosuch"]):
+    with pytest.raises(SystemExit):
+      plot.main([str(tmp_path), *bad])
+    assert "allowed: one of" in capsys.readouterr().err
