@@ -2,7 +2,7 @@
 every point trained for the same env-step budget with its seeds vmapped.
 
     python -m pvp_jax.study methods --task velocity --seeds 3 --env-steps 5e8 --workdir runs/study
-    python -m pvp_jax.plot runs/study/methods_velocity --terms
+    python -m pvp_jax.plot runs/study/methods_velocity --terms --baseline srl.method=none
 
 A question runs through the sweep launcher (`pvp_jax.sweep`), so an interrupted study
 continues where it stopped when the same command is run again, finished points are
