@@ -15,6 +15,8 @@ the process's peak device memory so far. Physics-only and env-only apply Gaussia
 actions of the initial policy's std (`--actions random`, the default): MJX's solver
 stops early once every env has converged, so zero actions on a resting robot
 (`--actions zero`) flatter the physics.
+Rows run one seed unless `num_seeds` is set (`--set num_seeds=3` or in a variant): then the
+seeds run vmapped as a training run's do, and every rate is summed over them.
 A training call runs `--iterations` train steps, by default the SRL interval (so that
 with `srl.interval` T > 1 each call holds one SRL iteration: the amortised cost).
 Every number is the median of `--repeats` timed calls after two warm-up calls; with
@@ -313,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                              methods or ["none"]):
       try:
         configs[name, num_envs, method] = train.load_config(
-            args.config, {**overrides, **extra, "num_envs": num_envs, "num_seeds": 1,
+            args.config, {"num_seeds": 1, **overrides, **extra, "num_envs": num_envs,
                           "srl.method": method})
       except ConfigError as e:
         raise ConfigError(f"variant {name}, {num_envs} envs, method {method!r}: "
