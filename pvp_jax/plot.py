@@ -105,6 +105,8 @@ def bootstrap_difference(run: np.ndarray, baseline: np.ndarray, resamples: int =
 
 
 def verdict(low: float, high: float) -> str:
+  if not (np.isfinite(low) and np.isfinite(high)):
+    return "no data"
   if low > 0:
     return "higher"
   if high < 0:

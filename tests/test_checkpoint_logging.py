@@ -112,6 +112,7 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   assert plot.verdict(lo, hi) == "higher" and 0.8 <= lo < 1.0 < hi <= 1.2
   assert plot.verdict(*plot.bootstrap_difference([1.0, 3.0, 2.0], [2.5, 1.5, 2.0])[1:]) == (
       "within the seed spread")
+  assert plot.verdict(*plot.bootstrap_difference([np.nan, np.nan], [1.0, 2.0])[1:]) == "no data"
   # Seeds of "b" end at 18 and 19 (slope 2), of "a" at 9 and 10: b is higher; "a" is the
   # baseline and within its own spread.
   _write_run(tmp_path / "a", seeds=2, slope=1.0)
