@@ -3,6 +3,7 @@
     python -m pvp_jax.train --config experiments/velocity.py --workdir runs/vel \\
         [--config.srl.method=pvp] [--config.num_seeds=3] [--config.smoke=True]
     python -m pvp_jax.train --resume runs/vel       # continue a stopped or killed run
+    python -m pvp_jax.train --resume runs/vel --config.num_iterations=60000  # or longer
     python -m pvp_jax.train ... --config.distributed.coordinator=HOST:PORT \\
         --config.distributed.num_processes=N --config.distributed.process_id=I
                                                     # one of N processes (docs/distributed.md)
@@ -382,11 +383,23 @@ def _exit_if_stopped(workdir: str | pathlib.Path) -> None:
     sys.exit(STOPPED_EXIT_CODE)
 
 
-def _define_flags():
+def _define_flags(argv: Sequence[str]):
+  """The CLI's flags. With `--resume DIR` and no `--config`, `--config.KEY=VALUE`
+  overrides apply to the run's saved config (e.g. more iterations), type-checked as an
+  experiment file's are."""
   from absl import flags  # noqa: PLC0415
   from ml_collections import config_flags  # noqa: PLC0415
-  config_flags.DEFINE_config_file("config", None, "experiment config file (experiments/*.py)",
-                                  lock_config=True)
+  path, keys = _config_arguments(argv)
+  resume = _flag_value(argv, "resume")
+  if path is None and resume is not None and (pathlib.Path(resume) / CONFIG_FILE).exists():
+    saved = saved_config(resume)
+    _check_override_keys(saved, keys)  # config_flags applies the overrides right here
+    config_flags.DEFINE_config_dict("config", saved, "the resumed run's saved config",
+                                    lock_config=True)
+  else:
+    config_flags.DEFINE_config_file("config", None,
+                                    "experiment config file (experiments/*.py)",
+                                    lock_config=True)
   flags.DEFINE_string("workdir", None, "run folder (default runs/<task>_<method>_<time>)")
   flags.DEFINE_string("resume", None, "continue the run in this folder from its last checkpoint")
   flags.DEFINE_bool("no_progress", False, "no progress bar")
@@ -395,18 +408,21 @@ def _define_flags():
                       f"(default: $JAX_COMPILATION_CACHE_DIR, else {DEFAULT_COMPILATION_CACHE})")
 
 
+def _flag_value(argv: Sequence[str], flag: str) -> str | None:
+  """The value of `--flag=V` or `--flag V` as written in `argv` (the last one)."""
+  found = None
+  for i, arg in enumerate(argv):
+    name, has_value, value = arg.lstrip("-").partition("=")
+    if arg.startswith("-") and name == flag:
+      found = value if has_value else (argv[i + 1] if i + 1 < len(argv) else None)
+  return found
+
+
 def _config_arguments(argv: Sequence[str]) -> tuple[str | None, list[str]]:
   """The experiment file and the override keys as written in `argv`."""
-  path, keys = None, []
-  for i, arg in enumerate(argv):
-    if not arg.startswith("-"):
-      continue
-    name, has_value, value = arg.lstrip("-").partition("=")
-    if name == "config":
-      path = value if has_value else (argv[i + 1] if i + 1 < len(argv) else None)
-    elif name.startswith("config."):
-      keys.append(name[len("config."):])
-  return path, keys
+  keys = [arg.lstrip("-").partition("=")[0][len("config."):] for arg in argv
+          if arg.startswith("-") and arg.lstrip("-").startswith("config.")]
+  return _flag_value(argv, "config"), keys
 
 
 def _config_file(path: str) -> pathlib.Path | None:
@@ -420,13 +436,19 @@ def _parse_flags(argv: list[str]) -> list[str]:
   """absl's flag parsing, except that a flag error ends the CLI as every user input error
   does (`exit_with_usage_error`: one line, no usage text), an override of a key the
   config lacks names the key and the keys allowed there (ml_collections raises a bare
-  AttributeError or KeyError), a missing experiment file is named before config_flags
-  fails on it, and a help request exits 0 (absl's help flags exit 1)."""
+  AttributeError or KeyError), a missing experiment file (or a resumed folder without
+  the saved config its overrides apply to) is named before config_flags fails on it, and
+  a help request exits 0 (absl's help flags exit 1)."""
   from absl import flags  # noqa: PLC0415
   path, keys = _config_arguments(argv)
   config_file = None if path is None else _config_file(path)
   if path is not None and config_file is None:
     exit_with_usage_error(PROG, f"--config {path}: config file does not exist")
+  resume = _flag_value(argv, "resume")
+  if path is None and resume is not None and keys and not (
+      pathlib.Path(resume) / CONFIG_FILE).exists():
+    exit_with_usage_error(PROG, f"--resume {resume}: no {CONFIG_FILE} there, so no saved "
+                          "config for the --config.KEY overrides; is it a run folder?")
   try:
     return flags.FLAGS(argv)
   except SystemExit as stop:  # only absl's help flags exit while flags are parsed
@@ -438,16 +460,19 @@ def _parse_flags(argv: list[str]) -> list[str]:
   except (AttributeError, KeyError):
     if config_file is None:
       raise
-    config = load_config_file(config_file)
-    for key in keys:
-      try:
-        _parent_and_leaf(config, key)
-      except config_lib.ConfigError as error:
-        exit_with_usage_error(PROG, f"--config.{key}: {error}")
+    _check_override_keys(load_config_file(config_file), keys)
     raise
+
+
+def _check_override_keys(config: ml_collections.ConfigDict, keys: Sequence[str]) -> None:
+  for key in keys:
+    try:
+      _parent_and_leaf(config, key)
+    except config_lib.ConfigError as error:
+      exit_with_usage_error(PROG, f"--config.{key}: {error}")
 
 
 if __name__ == "__main__":
   from absl import app  # noqa: PLC0415
-  _define_flags()
+  _define_flags(sys.argv)
   app.run(main, flags_parser=_parse_flags)

@@ -222,14 +222,20 @@ def test_cli_overrides_and_errors(tmp_path, capsys):
 
 def test_cli_help_succeeds_and_usage_errors_exit_2(tmp_path):
   """--help prints the flags and exits 0 (absl's help flags exit 1); a missing config
-  file, a folder that is not a run and a missing --config are one-line errors."""
+  file, a folder that is not a run, an unknown key of a resumed run's config and a
+  missing --config are one-line errors."""
   cli = [sys.executable, "-m", "pvp_jax.train", "--compilation_cache="]
+  run = tmp_path / "run"
+  run.mkdir()
+  (run / train.CONFIG_FILE).write_text(config_lib.default_config().to_json())
   out = subprocess.run(cli + ["--help"], capture_output=True, text=True, timeout=600)
   assert out.returncode == 0, out.stderr[-3000:]
   assert "--config" in out.stdout and "--resume" in out.stdout
   for args, message in [
       ([f"--config={tmp_path / 'nothere.py'}"], "config file does not exist"),
       ([f"--resume={tmp_path}"], f"--resume {tmp_path}: no config.json there"),
+      ([f"--resume={tmp_path}", "--config.seed=1"], f"--resume {tmp_path}: no config.json"),
+      ([f"--resume={run}", "--config.ppo.gama=1"], "unknown config key 'ppo.gama'"),
       ([], "--config is required"),
   ]:
     bad = subprocess.run(cli + args, capture_output=True, text=True, timeout=600)
@@ -272,9 +278,11 @@ def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
   assert f"SIGTERM: stopped at iteration {step} with a checkpoint" in stdout
   assert not train.is_finished(workdir) and (workdir / "policy.msgpack").exists()
 
-  cfg = train.saved_config(workdir)
-  cfg.num_iterations = step + 1
-  train.run(config_lib.resolve(cfg), workdir, resume=True, progress=False)
+  # --config.KEY overrides with --resume alone apply to the run's saved config.
+  more = subprocess.run([sys.executable, "-m", "pvp_jax.train", f"--resume={workdir}",
+                         f"--config.num_iterations={step + 1}", "--no_progress",
+                         "--compilation_cache="], capture_output=True, text=True, timeout=600)
+  assert more.returncode == 0, more.stderr[-3000:]
   assert [r["iteration"] for r in read_metrics(workdir)] == list(range(step + 1))
   assert train.is_finished(workdir)
 
