@@ -89,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="override applied to every point")
   parser.add_argument("--compilation_cache", default=None, metavar="DIR")
   parser.add_argument("--dry-run", action="store_true",
-                      help="print the points and their iteration counts, train nothing")
+                      help="print the points and their iteration counts on a GPU, train "
+                      "nothing")
   return parser
 
 
@@ -100,17 +101,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     return sweep.main(forwarded)
   try:
     points, configs, _, same_runs = sweep.checked_points(
-        sweep.build_parser().parse_args(forwarded))
+        sweep.build_parser().parse_args(forwarded), backend="gpu")
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
   print(f"{PROG} {args.question} --task {args.task}: {QUESTIONS[args.question].about}")
   print(f"{sweep.PROG} {' '.join(forwarded)}")
+  print("on a GPU (a run without one is shrunk: config.cpu_fallback):")
   for point, config in zip(points, configs):
     steps = config.num_iterations * config.num_envs * config.num_steps
     print(f"  {sweep.point_name(point)}: {config.num_iterations} iterations, "
           f"{steps / 1e6:.1f}M env steps x {config.num_seeds} seeds")
   for line in same_runs:
     print(f"  {line}")
+  total = sum(c.num_iterations * c.num_envs * c.num_steps * c.num_seeds for c in configs)
+  print(f"{len(points)} points, {total / 1e9:.2f}B env steps in all")
   return 0
 
 

@@ -71,11 +71,12 @@ def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
   return [f"--config={config_path}"] + [f"--config.{k}={v}" for k, v in overrides.items()]
 
 
-def checked_points(args: argparse.Namespace):
+def checked_points(args: argparse.Namespace, backend: str | None = None):
   """(points, their resolved configs, each point's overrides, the points dropped as the
   same run as an earlier one); every point's config is loaded before anything runs, so a
   typo fails in seconds. A point keeps only the grid keys that change its run
-  (`config.is_inert`): PPO in a grid over srl.interval is one point, `srl.method=none`."""
+  (`config.is_inert`): PPO in a grid over srl.interval is one point, `srl.method=none`.
+  Configs resolve for `backend` (default this machine's: a CPU shrinks them)."""
   if args.seeds < 1:
     raise ConfigError(f"--seeds got {args.seeds}; allowed: an integer >= 1")
   if args.jobs < 1:
@@ -89,11 +90,11 @@ def checked_points(args: argparse.Namespace):
   for point in points:
     try:
       point_overrides = {**common, **point}
-      config = train.load_config(args.config, point_overrides)
+      config = train.load_config(args.config, point_overrides, backend)
       if args.env_steps is not None:  # the same budget for every point, whatever its batch
         point_overrides["num_iterations"] = math.ceil(
             args.env_steps / (config.num_envs * config.num_steps))
-        config = train.load_config(args.config, point_overrides)
+        config = train.load_config(args.config, point_overrides, backend)
     except ConfigError as e:
       if not point:
         raise

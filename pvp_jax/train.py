@@ -107,13 +107,14 @@ def set_dotted(config: ml_collections.ConfigDict, key: str, value: Any) -> None:
     raise config_lib.ConfigError(f"config key {key!r} got {value!r}: {e}") from e
 
 
-def load_config(path: str | pathlib.Path,
-                overrides: dict[str, Any] | None = None) -> ml_collections.ConfigDict:
-  """Experiment file + dotted overrides, resolved and validated."""
+def load_config(path: str | pathlib.Path, overrides: dict[str, Any] | None = None,
+                backend: str | None = None) -> ml_collections.ConfigDict:
+  """Experiment file + dotted overrides, resolved (for `backend`, default this
+  machine's) and validated."""
   config = load_config_file(path)
   for key, value in (overrides or {}).items():
     set_dotted(config, key, value)
-  return config_lib.resolve(config)
+  return config_lib.resolve(config, backend)
 
 
 def has_checkpoint(workdir: str | pathlib.Path) -> bool:

@@ -52,6 +52,7 @@ def test_points_that_differ_only_in_keys_their_run_ignores_are_one_run(capsys):
   assert names[0] == "srl.method=none"
   assert len(names) == 1 + 4 * 2            # PPO + each SRL method at T = 1 and T = 50
   assert "srl.method=none__srl.interval=50: the same run as srl.method=none" in out
+  assert "9 points" in out
   assert not config.is_inert(config.default_config(), "srl.method")
   pvp = config.with_method_defaults(config.tiny_config("pvp"))
   assert not config.is_inert(pvp, "srl.interval") and not config.is_inert(pvp, "srl.pvp.loss_scale")
