@@ -51,6 +51,8 @@ QUESTIONS = {
     "encoder": Question("SRL on the policy encoder or the value encoder (Q4)",
                         (f"srl.method={SRL_METHODS}", "srl.target_encoder=policy,value")),
     "lambda": Question("PvP's weight lambda", ("srl.coef=0.1,0.5,1.0",), ("srl.method=pvp",)),
+    "pvp": Question("PPO against PvP alone (e.g. the rough-terrain row)",
+                    ("srl.method=none,pvp",)),
     "tsd": Question("teacher-student distillation against PPO and PvP",
                     ("srl.method=none,pvp,tsd",)),
     "critic": Question("the privileged critic against a proprioceptive-only one",
