@@ -105,9 +105,17 @@ class RewardNormState(NamedTuple):
   stats: running_statistics.RunningStatisticsState  # of the scalar return
 
 
+def running_statistics_init(nest) -> running_statistics.RunningStatisticsState:
+  """brax's running statistics of `nest`, with `std_eps` a float32 array: brax keeps it a
+  Python float, which a jitted init returns weakly typed while a checkpoint restores it
+  strongly typed, so the training step would compile again on every resume."""
+  stats = running_statistics.init_state(nest)
+  return stats.replace(std_eps=jnp.asarray(stats.std_eps, jnp.float32))
+
+
 def reward_norm_init(num_envs: int) -> RewardNormState:
   return RewardNormState(jnp.zeros((num_envs,), jnp.float32),
-                         running_statistics.init_state(jnp.zeros(())))
+                         running_statistics_init(jnp.zeros(())))
 
 
 def normalize_rewards(state: RewardNormState, rewards: jax.Array, dones: jax.Array,

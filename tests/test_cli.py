@@ -131,6 +131,14 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
   assert [(c["from_iteration"], c["to_iteration"]) for c in clock] == [(0, 2), (2, 4)]
   assert wall_clock_seconds(part) == pytest.approx(sum(c["seconds"] for c in clock))
   assert all(c["seconds"] > 0 for c in clock)
+  # The restored state has the fresh state's types, weak types included, so a resume
+  # reuses the compiled (and cached) training step rather than compiling it again.
+  trainer = make_trainer(config_lib.resolve(saved))
+  checkpointer = Checkpointer(part)
+  restored, _ = train.start_state(trainer, checkpointer, 0, resume=True)
+  checkpointer.close()
+  types = lambda state: [(x.shape, x.dtype, x.weak_type) for x in jax.tree.leaves(state)]
+  assert types(restored) == types(trainer.init())
 
   # A corrupted latest checkpoint is reported, and the older one is left intact.
   for f in glob.glob(str(part / "checkpoints" / "4" / "**"), recursive=True):

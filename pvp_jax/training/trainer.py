@@ -154,7 +154,7 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
     if self.config.normalize_observations:
       spec = {"state": jnp.zeros((self.proprio_dim,)),
               "privileged_state": jnp.zeros((self.privileged_dim,))}
-      fields["obs_norm"] = running_statistics.init_state(spec)
+      fields["obs_norm"] = ppo.running_statistics_init(spec)
     if self.config.ppo.normalize_rewards:
       fields["reward_norm"] = ppo.reward_norm_init(self.num_envs)
     if self.method is not None:
