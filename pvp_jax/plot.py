@@ -87,9 +87,14 @@ def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None,
   out = {"final_mean": float(final.mean()), "final_std": float(final.std()),
          "auc": auc, "num_seeds": int(y.shape[0]), "env_steps": float(x[-1])}
   if threshold is not None:
-    hit = np.nonzero(mean >= threshold)[0]
-    out["steps_to_threshold"] = float(x[hit[0]]) if hit.size else float("nan")
+    out["steps_to_threshold"] = steps_to(x, y, threshold)
   return out
+
+
+def steps_to(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
+  """Env steps until the seed mean first reaches `threshold`; NaN if it never does."""
+  hit = np.nonzero(y.mean(axis=0) >= threshold)[0] if y.shape[1] else np.array([], int)
+  return float(x[hit[0]]) if hit.size else float("nan")
 
 
 def bootstrap_difference(run: np.ndarray, baseline: np.ndarray, resamples: int = 10000,
@@ -207,8 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
       diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
       row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
                  verdict=verdict(low, high),
-                 steps_to_baseline_final=summarize(
-                     x, y, float(baseline_final.mean()))["steps_to_threshold"])
+                 steps_to_baseline_final=steps_to(x, y, float(baseline_final.mean())))
     for metric in (*args.column, *kpis):
       try:
         row[metric] = summarize(*curves(records, metric), None, until=shared_end)["final_mean"]

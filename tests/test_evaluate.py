@@ -389,7 +389,7 @@ def test_paired_standard_errors_follow_the_per_env_differences():
 def test_the_result_goes_beside_a_runs_policy_and_nowhere_else(tmp_path):
   run = tmp_path / "run"
   run.mkdir()
-  (run / "config.json").write_text("{}")
+  (run / train.CONFIG_FILE).write_text("{}")
   assert evaluate.default_out(run / "policy.msgpack") == run / evaluate.DEFAULT_OUT
   shipped = pathlib.Path("robots/oli/policies/velocity_pvp.msgpack")
   assert evaluate.default_out(shipped) == pathlib.Path(evaluate.DEFAULT_OUT)
