@@ -3,10 +3,9 @@
     python -m pvp_jax.train --config experiments/g1_velocity.py --config.srl.method=pvp
 
 The recipe that walks (docs/envs.md, docs/evaluation.md): PPO + PvP on MuJoCo Warp with
-Isaac Lab's G1 fall cost and yaw-rate weight, the posture penalty on the joints a gait
-leaves still, and the gait reward. The robot-file defaults (the deviation penalty on all
-29 joints, no fall cost, no gait reward) stand still; with the table's yaw-rate weight
-(0.5) the policy walks but barely turns.
+a fall cost, the posture penalty on the joints a gait leaves still, and the gait reward.
+The robot-file defaults (the deviation penalty on all 29 joints, no fall cost, no gait
+reward) stand still.
 """
 
 import envs
@@ -25,7 +24,6 @@ def get_config():
   c.env.overrides.physics.impl = "auto"
   reward = c.env.overrides.reward
   reward.scales.termination = -200.0   # a fall costs 4 s of full tracking reward
-  reward.scales.tracking_ang_vel = 2.0  # Isaac Lab's G1 weight; the table's 0.5 barely turns
   reward.scales.feet_phase = 1.0       # feet lift to the observed gait clock
   # Isaac Lab's G1 deviation groups: hip roll / yaw, waist, arms; the hip pitch, knee and
   # ankle joints a gait moves are left free.
