@@ -451,4 +451,5 @@ class HumanoidEnv(brax_base.Env):
         joint_vel=data.qvel[self._qvel_idx],
         torque=data.actuator_force,
         feet_lift=feet[:, 2] - self._terrain_height(feet[:, :2]) - self._stand_feet_z,
+        feet_contact=data.sensordata[self._contact_adr] > 0,   # spec.foot_contact_sensors
     )

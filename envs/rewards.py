@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import jax.numpy as jp
 
-# Term names in the order of the paper's table, then `termination` and `feet_phase` (not
-# in the table; weight 0 by default); the config's `reward.scales` holds exactly these keys.
+# Term names in the order of the paper's table, then `termination`, `feet_phase` and
+# `feet_contact_phase` (not in the table; weight 0 by default); the config's `reward.scales` holds exactly these keys.
 REWARD_TERMS = (
     "tracking_lin_vel",
     "tracking_ang_vel",
@@ -27,6 +27,7 @@ REWARD_TERMS = (
     "joint_vel_limits",
     "termination",
     "feet_phase",
+    "feet_contact_phase",
 )
 
 
@@ -130,6 +131,18 @@ def feet_phase(feet_lift: jp.ndarray, feet_gait_phase: jp.ndarray, height: float
   term 1.0)."""
   err = jp.sum(jp.square(feet_lift - swing_height(feet_gait_phase, height)))
   return jp.where(commanded, jp.exp(-err / (2.0 * sigma**2)), 0.0)
+
+
+def feet_contact_phase(feet_contact: jp.ndarray, feet_gait_phase: jp.ndarray,
+                       commanded: jp.ndarray) -> jp.ndarray:
+  """The share of feet whose ground contact agrees with the gait clock while a motion is
+  commanded, else 0: in contact over the stance half [0.5, 1), off the ground over the
+  swing half. A coarser signal than `feet_phase`, which pays only for a lift close to the
+  swing's height: any step in time with the clock earns it (Unitree's G1 velocity task
+  weighs its version 0.5)."""
+  stance = feet_gait_phase >= 0.5
+  agree = jp.mean((feet_contact == stance).astype(jp.float32))
+  return jp.where(commanded, agree, 0.0)
 
 
 # ---------------------------------------------------------------- motion imitation

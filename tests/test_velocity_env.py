@@ -39,8 +39,9 @@ def _frames(obs_state, layout, term, history):
 
 @pytest.fixture(scope="module")
 def oli():
-  # feet_phase weighted (0 by default) so that the reference test checks it
-  env = envs.make(OLI, privileged=PRIVILEGED_EXTRAS, reward=dict(scales=dict(feet_phase=1.0)))
+  # the gait terms weighted (0 by default) so that the reference test checks them
+  env = envs.make(OLI, privileged=PRIVILEGED_EXTRAS,
+                  reward=dict(scales=dict(feet_phase=1.0, feet_contact_phase=0.5)))
   keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
   wrapped = training.wrap(env, episode_length=EPISODE_LENGTH,
                           randomization_fn=functools.partial(env.randomization_fn, rng=keys))
@@ -159,6 +160,13 @@ def test_reward_functions_match_hand_computed_values():
   lift, phase = jp.array([0.1, 0.02]), jp.array([0.25, 0.75])
   np.testing.assert_allclose(rewards.feet_phase(lift, phase, 0.1, 0.05, jp.array(True)),
                              math.exp(-0.02**2 / (2 * 0.05**2)), rtol=1e-6)
+  # left foot in swing, right in stance: both agree up and down, one or none when not
+  contact_phase = lambda contact, commanded=True: float(rewards.feet_contact_phase(
+      jp.array(contact), phase, jp.array(commanded)))
+  assert contact_phase([False, True]) == 1.0
+  assert contact_phase([True, True]) == 0.5 and contact_phase([False, False]) == 0.5
+  assert contact_phase([True, False]) == 0.0
+  assert contact_phase([False, True], commanded=False) == 0.0
 
 
 def test_env_reward_wiring_on_constructed_state():
@@ -175,7 +183,7 @@ def test_env_reward_wiring_on_constructed_state():
   lift = 0.12 * np.sin(2 * np.pi * 0.2) + 0.03   # left foot in swing, 3 cm above its target
   q = dict(lin_vel=jp.zeros(3), ang_vel=jp.zeros(3), base_height=jp.array(0.5),
            joint_pos=jp.asarray(qpos), joint_vel=jp.asarray(qvel), torque=jp.ones(n),
-           feet_lift=jp.array([lift, 0.0]))
+           feet_lift=jp.array([lift, 0.0]), feet_contact=jp.array([True, True]))
   args = (q, jp.zeros(n), jp.array([0.5, 0.0, 0.0]), jp.zeros(n), jp.zeros(n), jp.zeros(n),
           jp.array(True), jp.array(0.2))   # the right foot at phase 0.7: stance
   terms = env._reward_terms(*args)
@@ -192,7 +200,9 @@ def test_env_reward_wiring_on_constructed_state():
                              rtol=1e-5)
   np.testing.assert_allclose(terms["feet_phase"], np.exp(-0.03**2 / (2 * 0.07**2)), rtol=1e-5)
   standing = env._reward_terms(*args[:2], jp.zeros(3), *args[3:])
-  assert float(standing["feet_phase"]) == 0.0   # no gait reward for a standing command
+  assert float(terms["feet_contact_phase"]) == 0.5   # the swing foot is still down
+  # no gait reward for a standing command
+  assert float(standing["feet_phase"]) == float(standing["feet_contact_phase"]) == 0.0
   np.testing.assert_allclose(terms["joint_acc"], np.sum((qvel / 0.01)**2), rtol=1e-4)
 
 
@@ -238,8 +248,12 @@ def _numpy_terms(env, prev, cur, action):
   lift = np.asarray(d1.xpos[feet, 2]) - stand.xpos[feet, 2]
   phase = (float(cur.info["gait_phase"]) + np.array([0.0, cfg.gait.offset])) % 1.0
   swing = cfg.gait.height * np.clip(np.sin(2 * np.pi * phase), 0, None)
+  commanded = np.linalg.norm(cmd) > 0.01
   feet_phase = (np.exp(-np.sum((lift - swing)**2) / (2 * r.feet_phase_sigma**2))
-                if np.linalg.norm(cmd) > 0.01 else 0.0)
+                if commanded else 0.0)
+  contact = np.array([float(np.asarray(d1.sensordata)[m.sensor_adr[m.sensor(s).id]]) > 0
+                      for s in spec.foot_contact_sensors])
+  feet_contact_phase = np.mean(contact == (phase >= 0.5)) if commanded else 0.0
   return dict(
       tracking_lin_vel=np.exp(-np.sum((lin[:2] - cmd[:2])**2) / (2 * r.tracking_lin_vel_sigma**2)),
       tracking_ang_vel=np.exp(-(ang[2] - cmd[2])**2 / (2 * r.tracking_ang_vel_sigma**2)),
@@ -257,6 +271,7 @@ def _numpy_terms(env, prev, cur, action):
       termination=float(float(d1.xpos[root][2]) < cfg.termination.min_base_height
                         or -rot[2, 2] > -np.cos(cfg.termination.max_tilt)),
       feet_phase=feet_phase,
+      feet_contact_phase=feet_contact_phase,
   )
 
 
@@ -283,6 +298,7 @@ def test_weights_applied_exactly_once(oli):
     np.testing.assert_allclose(float(c.reward), total, rtol=1e-5, atol=1e-7)
     assert abs(float(c.metrics["reward/action_smoothness"])) > 0
   assert np.any(np.asarray(cur.metrics["reward/feet_phase"]) > 0)
+  assert np.any(np.asarray(cur.metrics["reward/feet_contact_phase"]) > 0)
 
 
 # ------------------------------------------------------------------ observations

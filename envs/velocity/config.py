@@ -67,18 +67,19 @@ def check_command(cfg: ml_collections.ConfigDict) -> None:
 
 # ---------------------------------------------------------------------------- reward
 
-POSITIVE_TERMS = ("tracking_lin_vel", "tracking_ang_vel", "feet_phase")
+POSITIVE_TERMS = ("tracking_lin_vel", "tracking_ang_vel", "feet_phase", "feet_contact_phase")
 
 
 def reward_scales() -> dict[str, float]:
-  """The weights of the paper's velocity reward table, then `termination` and
-  `feet_phase` (beyond the table, 0 by default). Base height is a penalty on
+  """The weights of the paper's velocity reward table, then `termination`, `feet_phase`
+  and `feet_contact_phase` (beyond the table, 0 by default). Base height is a penalty on
   (h - h*)^2, so it weighs -0.5: the table's +0.5 would reward leaving the target."""
   return dict(tracking_lin_vel=1.0, tracking_ang_vel=0.5, base_height=-0.5,
               lin_vel_z=-2e-3, ang_vel_xy=-0.15, action_smoothness=-2.5e-3,
               joint_vel=-1e-3, joint_acc=-5e-7, joint_deviation=-0.1,
               joint_power=-2.5e-7, joint_torque=-4e-7, joint_pos_limits=-0.2,
-              joint_vel_limits=-0.025, termination=0.0, feet_phase=0.0)
+              joint_vel_limits=-0.025, termination=0.0, feet_phase=0.0,
+              feet_contact_phase=0.0)
 
 
 def reward_config(stand_height: float, joint_vel_limit: float) -> dict:

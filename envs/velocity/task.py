@@ -8,10 +8,11 @@ Conventions (documented decisions):
 - Rewards follow the paper's table (`_reward_terms`, weights in `reward.scales`),
   weighted by ctrl_dt (the base's `_weigh`; the paper's weights follow the legged_gym /
   Isaac Lab convention). Action smoothness uses the second difference
-  a_t - 2a_{t-1} + a_{t-2}. Two terms beyond the table weigh 0 by default:
-  `termination` (a fall cost) and `feet_phase` (feet lift to the observed gait clock,
-  scored at the clock's phase after the step; the left foot at the phase, the right one
-  `gait.offset` later).
+  a_t - 2a_{t-1} + a_{t-2}. Three terms beyond the table weigh 0 by default:
+  `termination` (a fall cost), `feet_phase` (feet lift to the observed gait clock) and
+  `feet_contact_phase` (feet touch the ground when the clock says stance), both scored at
+  the clock's phase after the step; the left foot at the phase, the right one
+  `gait.offset` later.
 - At an episode's first step (AutoResetWrapper restores pipeline_state and obs only) the
   env restarts its own info (last actions, command timer, gait phase) and takes the
   command from the restored observation, i.e. the command the policy saw at reset.
@@ -245,6 +246,7 @@ class VelocityEnv(HumanoidEnv):
                     last_last_action, fall, gait_phase) -> dict[str, jax.Array]:
     r, g = self._cfg.reward, self._cfg.gait
     feet_gait_phase = jp.mod(gait_phase + jp.array([0.0, g.offset]), 1.0)
+    commanded = jp.linalg.norm(command) > FEET_PHASE_MIN_COMMAND
     return dict(
         tracking_lin_vel=rewards.tracking_lin_vel(q["lin_vel"], command,
                                                   r.tracking_lin_vel_sigma),
@@ -265,8 +267,9 @@ class VelocityEnv(HumanoidEnv):
         joint_vel_limits=rewards.joint_vel_limits(q["joint_vel"], self._soft_vel_limit),
         termination=rewards.termination(fall),
         feet_phase=rewards.feet_phase(q["feet_lift"], feet_gait_phase, g.height,
-                                      r.feet_phase_sigma,
-                                      jp.linalg.norm(command) > FEET_PHASE_MIN_COMMAND),
+                                      r.feet_phase_sigma, commanded),
+        feet_contact_phase=rewards.feet_contact_phase(q["feet_contact"], feet_gait_phase,
+                                                      commanded),
     )
 
   # -------------------------------------------------------------- observations
@@ -293,7 +296,7 @@ class VelocityEnv(HumanoidEnv):
              self._gait(info["command"], info["gait_phase"])]
     p = cfg.privileged
     if p.feet_contact:
-      parts.append((data.sensordata[self._contact_adr] > 0).astype(jp.float32))
+      parts.append(q["feet_contact"].astype(jp.float32))
     if p.friction:
       parts.append(self.sys.geom_friction[self._ids.floor_geom, 0:1])
     if p.mass_offsets:
