@@ -10,7 +10,8 @@ from __future__ import annotations
 import jax.numpy as jp
 
 # Term names in the order of the paper's table, then `termination`, `feet_phase` and
-# `feet_contact_phase` (not in the table; weight 0 by default); the config's `reward.scales` holds exactly these keys.
+# `feet_contact_phase` (not in the table; weight 0 by default); the config's
+# `reward.scales` holds exactly these keys.
 REWARD_TERMS = (
     "tracking_lin_vel",
     "tracking_ang_vel",

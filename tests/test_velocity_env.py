@@ -199,8 +199,8 @@ def test_env_reward_wiring_on_constructed_state():
   np.testing.assert_allclose(terms["tracking_lin_vel"], np.exp(-0.25 / (2 * 0.35**2)),
                              rtol=1e-5)
   np.testing.assert_allclose(terms["feet_phase"], np.exp(-0.03**2 / (2 * 0.07**2)), rtol=1e-5)
-  standing = env._reward_terms(*args[:2], jp.zeros(3), *args[3:])
   assert float(terms["feet_contact_phase"]) == 0.5   # the swing foot is still down
+  standing = env._reward_terms(*args[:2], jp.zeros(3), *args[3:])
   # no gait reward for a standing command
   assert float(standing["feet_phase"]) == float(standing["feet_contact_phase"]) == 0.0
   np.testing.assert_allclose(terms["joint_acc"], np.sum((qvel / 0.01)**2), rtol=1e-4)
