@@ -9,6 +9,9 @@ steps that all of them reached (a run stopped early would otherwise have its fin
 and AUC taken earlier in training than the others'); the plots show every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
 (build, compile, training, checkpoints; every part of a stopped and resumed run).
+`curves.csv` keeps the curves themselves small enough to commit: every run's seeds at
+`--points` iterations spread evenly over the run (its last included), with the plotted
+metrics, the `--column` metrics and the KPIs.
 
 With `--baseline RUN` each run's final value is compared with the baseline's: the
 difference of the seed means with a 95% percentile bootstrap interval (seeds resampled
@@ -126,6 +129,25 @@ def final_values(x: np.ndarray, y: np.ndarray, until: float = np.inf) -> np.ndar
   return y[:, -max(1, y.shape[1] // 10):].mean(axis=1) if y.shape[1] else np.full(len(y), np.nan)
 
 
+def thinned_rows(name: str, records: Sequence[dict], metrics: Sequence[str],
+                 points: int) -> list[dict]:
+  """Rows (run, seed, iteration, env_steps, metrics to 6 significant digits) of `points`
+  iterations per seed, evenly spread over the seed's logged iterations, the first and
+  last included."""
+  by_seed: dict[int, list[dict]] = {}
+  for r in records:
+    by_seed.setdefault(int(r.get("seed", 0)), []).append(r)
+  rows = []
+  for seed, seed_records in sorted(by_seed.items()):
+    seed_records.sort(key=lambda r: r["iteration"])
+    picks = np.unique(np.linspace(0, len(seed_records) - 1, points).round().astype(int))
+    for r in (seed_records[i] for i in picks):
+      rows.append({"run": name, "seed": seed, "iteration": int(r["iteration"]),
+                   X_KEY: r.get(X_KEY, r["iteration"]),
+                   **{m: float(f"{r.get(m, float('nan')):.6g}") for m in metrics}})
+  return rows
+
+
 def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) -> None:
   import matplotlib
   matplotlib.use("Agg")
@@ -164,6 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--column", action="append", default=[], metavar="METRIC",
                       help="also give this metric's final value in the summary (e.g. "
                       "env/reward/action_smoothness); KPIs are always given")
+  parser.add_argument("--points", type=int, default=200,
+                      help="iterations per seed kept in curves.csv (default 200)")
   parser.add_argument("--out", type=pathlib.Path, default=None,
                       help="output folder (default: SWEEP_DIR/plots)")
   args = parser.parse_args(argv)
@@ -180,6 +204,9 @@ def main(argv: Sequence[str] | None = None) -> int:
       lacking = [name for name, records in runs.items() if not any(metric in r for r in records)]
       _usage_error(f"{flag} {metric!r} is not in the metrics of the runs {lacking}; "
                    f"allowed: one of {sorted(shared)}")
+  if args.points < 2:
+    _usage_error(f"--points {args.points}: allowed: an integer >= 2 (the first and the last "
+                 "iteration at least)")
   if args.baseline is not None and args.baseline not in runs:
     _usage_error(f"--baseline {args.baseline!r} is not a run of {args.sweep_dir}; "
                  f"allowed: one of {sorted(runs)}")
@@ -224,6 +251,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     writer = csv.DictWriter(f, fieldnames=columns)
     writer.writeheader()
     writer.writerows(rows)
+  curve_metrics = list(dict.fromkeys((*metrics, *args.column, *kpis)))
+  with open(out / "curves.csv", "w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=["run", "seed", "iteration", X_KEY, *curve_metrics])
+    writer.writeheader()
+    for name, records in runs.items():
+      writer.writerows(thinned_rows(name, records, curve_metrics, args.points))
   lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
   for row in rows:
     lines.append("| " + " | ".join(
@@ -235,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                "95% bootstrap interval over seeds)")
   (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
-  print(f"plots and summary written to {out}")
+  print(f"plots, summary and curves written to {out}")
   return 0
 
 

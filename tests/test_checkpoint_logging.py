@@ -96,6 +96,17 @@ def test_plot_curves_and_summary(tmp_path):
   assert (tmp_path / "plots" / "env_kpi_lin_vel_error.png").exists()
   rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
   assert rows[0].startswith("run,") and len(rows) == 3
+  # curves.csv: per run and seed, the iterations kept (first and last among them) with
+  # the plotted metrics and KPIs
+  assert plot.main([str(tmp_path), "--terms", "--points", "4"]) == 0
+  with open(tmp_path / "plots" / "curves.csv") as f:
+    kept = list(csv.DictReader(f))
+  assert [(r["run"], r["seed"], r["iteration"]) for r in kept[:4]] == [
+      ("a", "0", "0"), ("a", "0", "3"), ("a", "0", "6"), ("a", "0", "9")]
+  assert len(kept) == 2 * 2 * 4 and kept[3]["env_steps"] == "1000.0"
+  assert float(kept[3]["episode/return"]) == 9.0 and "env/kpi/lin_vel_error" in kept[0]
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path), "--points", "1"])
   # A run stopped at half the steps: every run is summarised over its 500 env steps.
   _write_run(tmp_path / "c", seeds=2, slope=1.0, iterations=5)
   assert plot.main([str(tmp_path)]) == 0
