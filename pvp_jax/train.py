@@ -390,11 +390,10 @@ def _define_flags(argv: Sequence[str]):
   experiment file's are."""
   from absl import flags  # noqa: PLC0415
   from ml_collections import config_flags  # noqa: PLC0415
-  path, keys = _config_arguments(argv)
-  resume = _flag_value(argv, "resume")
-  if path is None and resume is not None and (pathlib.Path(resume) / CONFIG_FILE).exists():
-    saved = saved_config(resume)
-    _check_override_keys(saved, keys)  # config_flags applies the overrides right here
+  resumed = _resumed_without_config(argv)
+  if resumed is not None and (pathlib.Path(resumed) / CONFIG_FILE).exists():
+    saved = saved_config(resumed)
+    _check_override_keys(saved, _config_arguments(argv)[1])  # config_flags applies them here
     config_flags.DEFINE_config_dict("config", saved, "the resumed run's saved config",
                                     lock_config=True)
   else:
@@ -417,6 +416,12 @@ def _flag_value(argv: Sequence[str], flag: str) -> str | None:
     if arg.startswith("-") and name == flag:
       found = value if has_value else (argv[i + 1] if i + 1 < len(argv) else None)
   return found
+
+
+def _resumed_without_config(argv: Sequence[str]) -> str | None:
+  """DIR of `--resume DIR` as written, when `argv` names no `--config`: the run whose
+  saved config `--config.KEY` overrides apply to."""
+  return _flag_value(argv, "resume") if _flag_value(argv, "config") is None else None
 
 
 def _config_arguments(argv: Sequence[str]) -> tuple[str | None, list[str]]:
@@ -445,10 +450,9 @@ def _parse_flags(argv: list[str]) -> list[str]:
   config_file = None if path is None else _config_file(path)
   if path is not None and config_file is None:
     exit_with_usage_error(PROG, f"--config {path}: config file does not exist")
-  resume = _flag_value(argv, "resume")
-  if path is None and resume is not None and keys and not (
-      pathlib.Path(resume) / CONFIG_FILE).exists():
-    exit_with_usage_error(PROG, f"--resume {resume}: no {CONFIG_FILE} there, so no saved "
+  resumed = _resumed_without_config(argv)
+  if resumed is not None and keys and not (pathlib.Path(resumed) / CONFIG_FILE).exists():
+    exit_with_usage_error(PROG, f"--resume {resumed}: no {CONFIG_FILE} there, so no saved "
                           "config for the --config.KEY overrides; is it a run folder?")
   try:
     return flags.FLAGS(argv)
