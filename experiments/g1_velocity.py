@@ -2,10 +2,12 @@
 
     python -m pvp_jax.train --config experiments/g1_velocity.py --config.srl.method=pvp
 
-The recipe that walks (docs/envs.md, docs/evaluation.md): PPO + PvP on MuJoCo Warp with
-a fall cost, the posture penalty on the joints a gait leaves still, and the gait reward.
-The robot-file defaults (the deviation penalty on all 29 joints, no fall cost, no gait
-reward) stand still.
+The recipe that walks (docs/envs.md; it trained robots/g1/policies/velocity_pvp): PPO +
+PvP on MuJoCo Warp with a fall cost, the posture penalty on the joints a gait leaves
+still, and two gait rewards, one for the feet's lift and one for their ground contact,
+both timed by the observed clock. Without the contact term the feet stayed down and the
+policies walked forward only; with the robot-file defaults (the deviation penalty on all
+29 joints, no fall cost, no gait reward) they stood still.
 """
 
 import envs
@@ -25,6 +27,7 @@ def get_config():
   reward = c.env.overrides.reward
   reward.scales.termination = -200.0   # a fall costs 4 s of full tracking reward
   reward.scales.feet_phase = 1.0       # feet lift to the observed gait clock
+  reward.scales.feet_contact_phase = 0.5   # and touch down in time with it (Unitree's 0.5)
   # Isaac Lab's G1 deviation groups: hip roll / yaw, waist, arms; the hip pitch, knee and
   # ankle joints a gait moves are left free.
   reward.joint_deviation_joints = ("(left|right)_hip_(roll|yaw)_joint", "waist_.+",

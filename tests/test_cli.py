@@ -81,7 +81,8 @@ def test_g1_experiment_holds_the_walking_recipe():
   gpu = config_lib.resolve(g1_config, backend="gpu")
   env = gpu.env.overrides
   assert (gpu.num_envs, env.physics.impl) == (8192, "auto")   # MuJoCo Warp on a GPU
-  assert (env.reward.scales.termination, env.reward.scales.feet_phase) == (-200.0, 1.0)
+  scales = env.reward.scales
+  assert (scales.termination, scales.feet_phase, scales.feet_contact_phase) == (-200.0, 1.0, 0.5)
   velocity.validate_config(env, g1.SPEC, has_velocity_limits=True)
   penalised = velocity.joint_pattern_matches(env.reward.joint_deviation_joints,
                                              g1.SPEC.joint_names).any(axis=0)

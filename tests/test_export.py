@@ -374,12 +374,13 @@ def test_the_video_is_written_and_readable(oli):
   assert oli.result["video"] == {"path": str(oli.video), "physics": "reference", "env": 0}
 
 
-def test_the_shipped_oli_policy_is_its_msgpack_exported_today(tmp_path):
-  """robots/oli/policies: the msgpack loads into today's env, and exporting it again gives
-  the shipped ONNX graph and sidecar byte for byte (a change to the observation, the
+@pytest.mark.parametrize("robot, env_name", [("oli", OLI), ("g1", "Unitree-G1-29dof-Velocity")])
+def test_a_shipped_policy_is_its_msgpack_exported_today(tmp_path, robot, env_name):
+  """robots/<robot>/policies: the msgpack loads into today's env, and exporting it again
+  gives the shipped ONNX graph and sidecar byte for byte (a change to the observation, the
   export or the sidecar that would strand the shipped files fails here)."""
-  shipped = ROOT / "robots" / "oli" / "policies" / "velocity_pvp.msgpack"
+  shipped = ROOT / "robots" / robot / "policies" / "velocity_pvp.msgpack"
   exported = export.export_policy(shipped, tmp_path / "velocity_pvp.onnx")
   assert exported.onnx_path.read_bytes() == shipped.with_suffix(".onnx").read_bytes()
   assert exported.sidecar_path.read_text() == shipped.with_suffix(".yaml").read_text()
-  assert policy.load_policy(shipped).env_name == OLI
+  assert policy.load_policy(shipped).env_name == env_name
