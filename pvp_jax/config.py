@@ -25,7 +25,10 @@ CPU_FALLBACK_NUM_ENVS = 32
 CPU_FALLBACK_NUM_ITERATIONS = 50
 ALGORITHMS = ("ppo", "tsd")
 TARGET_ENCODERS = ("policy", "value")
-AUGMENTATIONS = ("random_masking", "gaussian_noise", "random_amplitude_scaling", "identity")
+# Each augmentation and the srl.augment settings it reads (pvp_jax/srl/augmentations.py).
+AUGMENT_KEYS = {"random_masking": ("mask_prob",), "gaussian_noise": ("noise_std",),
+                "random_amplitude_scaling": ("scale_low", "scale_high"), "identity": ()}
+AUGMENTATIONS = tuple(AUGMENT_KEYS)
 LR_SCHEDULES = ("adaptive", "fixed")
 # ppo.shuffle: 'global' draws each minibatch from the whole rollout; 'device' from each
 # device's own envs (equal shares), so the minibatch gather stays on the device.
@@ -382,13 +385,19 @@ def with_method_defaults(config: ml_collections.ConfigDict) -> ml_collections.Co
 
 def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
   """Whether `key` changes nothing in what `config` trains: the SRL settings of a run
-  without an SRL loss, another method's section, the TSD settings of a PPO run. A sweep
-  point that differs from another only in such keys is the same run, trained once."""
+  without an SRL loss, another method's section, an augmentation setting that none of
+  the method's augmentations reads, the TSD settings of a PPO run. A sweep point that
+  differs from another only in such keys is the same run, trained once."""
   if key.startswith("srl.") and key != "srl.method":
-    if config.srl.method == "none":
+    method = config.srl.method
+    if method == "none":
       return True
-    section = key.split(".")[1]
-    return section in SRL_METHODS and section != config.srl.method
+    section, _, name = key[len("srl."):].partition(".")
+    if section == "augment":
+      used = {"simsiam": tuple(config.srl.simsiam.augmentations),
+              "spr": (config.srl.spr.augmentation,)}.get(method, ())
+      return all(name not in AUGMENT_KEYS[a] for a in used)
+    return section in SRL_METHODS and section != method
   return key.startswith("tsd.") and config.algorithm != "tsd"
 
 

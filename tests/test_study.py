@@ -57,3 +57,13 @@ def test_points_that_differ_only_in_keys_their_run_ignores_are_one_run(capsys):
   pvp = config.with_method_defaults(config.tiny_config("pvp"))
   assert not config.is_inert(pvp, "srl.interval") and not config.is_inert(pvp, "srl.pvp.loss_scale")
   assert config.is_inert(pvp, "srl.vae.beta") and config.is_inert(pvp, "tsd.student_lr")
+  # srl.augment counts only where the method's augmentations read it.
+  assert config.is_inert(pvp, "srl.augment.mask_prob")
+  simsiam = config.with_method_defaults(config.tiny_config("simsiam"))
+  simsiam.srl.simsiam.augmentations = ("random_masking", "identity")
+  assert not config.is_inert(simsiam, "srl.augment.mask_prob")
+  assert config.is_inert(simsiam, "srl.augment.scale_low")
+  spr = config.with_method_defaults(config.tiny_config("spr"))
+  spr.srl.spr.augmentation = "random_amplitude_scaling"
+  assert not config.is_inert(spr, "srl.augment.scale_high")
+  assert config.is_inert(spr, "srl.augment.noise_std")
