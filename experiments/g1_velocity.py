@@ -5,9 +5,10 @@
 The recipe that walks (docs/envs.md; it trained robots/g1/policies/velocity_pvp): PPO +
 PvP on MuJoCo Warp with a fall cost, the posture penalty on the joints a gait leaves
 still, and two gait rewards, one for the feet's lift and one for their ground contact,
-both timed by the observed clock. Without the contact term the feet stayed down and the
-policies walked forward only; with the robot-file defaults (the deviation penalty on all
-29 joints, no fall cost, no gait reward) they stood still.
+both timed by the observed clock. Without the contact term the feet did not follow the
+clock: the policies walked in about half of the envs, or, with a larger yaw-rate weight,
+only turned in place. With the robot-file defaults (the deviation penalty on all 29
+joints, no fall cost, no gait reward) they stood still.
 """
 
 import envs
