@@ -11,6 +11,8 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
+from pvp_jax.config import AUGMENT_KEYS
+
 Augmentation = Callable[[jax.Array, jax.Array], jax.Array]
 
 
@@ -40,15 +42,13 @@ def identity() -> Augmentation:
   return lambda rng, x: x
 
 
+_BUILDERS = {"random_masking": random_masking, "gaussian_noise": gaussian_noise,
+             "random_amplitude_scaling": random_amplitude_scaling, "identity": identity}
+
+
 def make_augmentation(name: str, augment_config) -> Augmentation:
-  if name == "random_masking":
-    return random_masking(float(augment_config.mask_prob))
-  if name == "gaussian_noise":
-    return gaussian_noise(float(augment_config.noise_std))
-  if name == "random_amplitude_scaling":
-    return random_amplitude_scaling(float(augment_config.scale_low),
-                                    float(augment_config.scale_high))
-  if name == "identity":
-    return identity()
-  raise ValueError(f"unknown augmentation {name!r}; allowed: random_masking, "
-                   "gaussian_noise, random_amplitude_scaling, identity")
+  """The augmentation `name`, built from the srl.augment settings it reads
+  (`config.AUGMENT_KEYS`, which also tells a sweep which settings a method ignores)."""
+  if name not in AUGMENT_KEYS:
+    raise ValueError(f"unknown augmentation {name!r}; allowed: {', '.join(AUGMENT_KEYS)}")
+  return _BUILDERS[name](*(float(augment_config[k]) for k in AUGMENT_KEYS[name]))
