@@ -4,6 +4,10 @@ every point trained for the same env-step budget with its seeds vmapped.
     python -m pvp_jax.study methods --task velocity --seeds 3 --env-steps 5e8 --workdir runs/study
     python -m pvp_jax.plot runs/study/methods_velocity --terms --baseline srl.method=none
 
+`--only KEY=V1,V2` runs part of a question first, e.g. `--only srl.method=none,pvp --only
+srl.interval=50`; its points keep the names they have in the whole question, so running
+the whole question later trains only the points still missing.
+
 A question runs through the sweep launcher (`pvp_jax.sweep`), so an interrupted study
 continues where it stopped when the same command is run again, finished points are
 skipped, and `--jobs N` spreads points over N GPUs. `--dry-run` prints the points and
@@ -60,13 +64,26 @@ QUESTIONS = {
 }
 
 
+def question_grid(question: str, only: Sequence[str]) -> list[str]:
+  """The question's grid entries, each axis named by `only` cut to the values given."""
+  grid = list(QUESTIONS[question].grid)
+  axes = [sweep.parse_assignment(entry, "--grid")[0] for entry in grid]
+  for entry in only:
+    key, values = sweep.parse_assignment(entry, "--only")
+    if key not in axes:
+      raise ConfigError(f"--only {entry!r}: {key!r} is not an axis of {question!r}; "
+                        f"allowed: {', '.join(axes)}")
+    grid[axes.index(key)] = f"{key}={values}"
+  return grid
+
+
 def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
   q = QUESTIONS[question]
   out = ["--config", str(EXPERIMENTS / TASKS[args.task]),
          "--workdir", str(args.workdir / f"{question}_{args.task}"),
          "--seeds", str(args.seeds), "--env-steps", str(args.env_steps),
          "--jobs", str(args.jobs)]
-  for entry in q.grid:
+  for entry in question_grid(question, args.only):
     out += ["--grid", entry]
   for entry in (*q.sets, *args.set):
     out += ["--set", entry]
@@ -86,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
   parser.add_argument("--seeds", type=int, default=3, help="seeds per point (vmapped)")
   parser.add_argument("--env-steps", type=float, default=5e8, metavar="N",
                       help="env steps per seed and point")
+  parser.add_argument("--only", action="append", default=[], metavar="KEY=V1,V2",
+                      help="run only these values of one of the question's axes")
   parser.add_argument("--jobs", type=int, default=1, help="points at once, one per GPU")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every point")
@@ -98,7 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
   args = build_parser().parse_args(argv)
-  forwarded = sweep_args(args.question, args)
+  try:
+    forwarded = sweep_args(args.question, args)
+  except ConfigError as e:
+    train.exit_with_usage_error(PROG, e)
   if not args.dry_run:
     return sweep.main(forwarded)
   try:

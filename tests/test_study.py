@@ -67,3 +67,16 @@ def test_points_that_differ_only_in_keys_their_run_ignores_are_one_run(capsys):
   spr.srl.spr.augmentation = "random_amplitude_scaling"
   assert not config.is_inert(spr, "srl.augment.scale_high")
   assert config.is_inert(spr, "srl.augment.noise_std")
+
+
+def test_part_of_a_question_keeps_the_names_of_the_whole_question(capsys):
+  base = ["methods", "--task", "pointmass", "--set", "cpu_fallback=False", "--dry-run"]
+  assert study.main(base + ["--only", "srl.method=none,pvp", "--only", "srl.interval=50"]) == 0
+  names = [line.split(":")[0].strip() for line in capsys.readouterr().out.splitlines()
+           if "iterations" in line]
+  assert names == ["srl.method=none", "srl.method=pvp__srl.interval=50"]
+  with pytest.raises(SystemExit) as e:
+    study.main(base + ["--only", "srl.coef=0.1"])
+  assert e.value.code == 2
+  assert "'srl.coef' is not an axis of 'methods'; allowed: srl.method, srl.interval" in (
+      capsys.readouterr().err)
