@@ -1,7 +1,7 @@
 """Learning curves (mean +- std over seeds, shaded) and a summary table for a sweep.
 
     python -m pvp_jax.plot SWEEP_DIR [--metric episode/return] [--terms] [--threshold X]
-        [--baseline srl.method=none] [--column env/reward/action_smoothness]
+        [--baseline srl.method=none] [--column env/reward/action_smoothness] [--until N]
 
 SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with the
 long-format `metrics.jsonl` of pvp_jax.logger. The summary compares runs over the env
@@ -188,16 +188,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                       "env/reward/action_smoothness); KPIs are always given")
   parser.add_argument("--points", type=int, default=200,
                       help="iterations per seed kept in curves.csv (default 200)")
+  parser.add_argument("--until", type=float, default=None, metavar="N",
+                      help="read every run as if it had stopped at N env steps (e.g. to "
+                      "compare at a budget, or before a resume that reset the envs)")
   parser.add_argument("--out", type=pathlib.Path, default=None,
                       help="output folder (default: SWEEP_DIR/plots)")
   args = parser.parse_args(argv)
   if not args.sweep_dir.is_dir():
     _usage_error(f"sweep_dir {args.sweep_dir} is not a folder")
+  if args.until is not None and not args.until > 0:
+    _usage_error(f"--until {args.until:g}: allowed: a number of env steps > 0")
   try:
     paths = find_runs(args.sweep_dir)
     runs = {name: read_metrics(path) for name, path in paths.items()}
   except FileNotFoundError as e:
     _usage_error(str(e))
+  if args.until is not None:
+    runs = {name: [r for r in records if r.get(X_KEY, r["iteration"]) <= args.until]
+            for name, records in runs.items()}
   shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))
   for flag, metric in [("--metric", args.metric)] + [("--column", c) for c in args.column]:
     if metric not in shared:

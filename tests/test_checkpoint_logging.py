@@ -116,6 +116,14 @@ def test_plot_curves_and_summary(tmp_path):
   assert float(summary["a"]["run_env_steps"]) == 1000.0
   assert float(summary["a"]["final_mean"]) == float(summary["c"]["final_mean"]) == 4.5
   assert float(summary["a"]["auc"]) == pytest.approx(float(summary["c"]["auc"]))
+  # --until: every run read as if it had stopped there, here at 300 env steps.
+  assert plot.main([str(tmp_path), "--until", "300"]) == 0
+  with open(tmp_path / "plots" / "summary.csv") as f:
+    summary = {row["run"]: row for row in csv.DictReader(f)}
+  assert float(summary["a"]["run_env_steps"]) == float(summary["c"]["env_steps"]) == 300.0
+  assert float(summary["a"]["final_mean"]) == 2.5
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path), "--until", "0"])
 
 
 def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
