@@ -92,8 +92,10 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
       point_overrides = {**common, **point}
       config = train.load_config(args.config, point_overrides, backend)
       if args.env_steps is not None:  # the same budget for every point, whatever its batch
-        point_overrides["num_iterations"] = math.ceil(
-            args.env_steps / (config.num_envs * config.num_steps))
+        # in whole log.every blocks: a shorter last block would compile a program of its own
+        block = config.num_envs * config.num_steps * config.log.every
+        point_overrides["num_iterations"] = (math.ceil(args.env_steps / block)
+                                             * config.log.every)
         config = train.load_config(args.config, point_overrides, backend)
     except ConfigError as e:
       if not point:
@@ -120,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
   parser.add_argument("--seeds", type=int, default=1, help="seeds per point (vmapped)")
   parser.add_argument("--env-steps", type=float, default=None, metavar="N",
                       help="env steps per seed for every point (sets num_iterations from "
-                      "the point's num_envs x num_steps)")
+                      "the point's num_envs x num_steps, rounded up to whole log.every "
+                      "blocks)")
   parser.add_argument("--jobs", type=int, default=1,
                       help="points run at once, one per GPU (subprocesses)")
   parser.add_argument("--compilation_cache", default=None, metavar="DIR",

@@ -69,6 +69,18 @@ def test_points_that_differ_only_in_keys_their_run_ignores_are_one_run(capsys):
   assert config.is_inert(spr, "srl.augment.noise_std")
 
 
+def test_a_budget_is_trained_in_whole_log_blocks(capsys):
+  # 1500 env steps are 2 iterations of PointMass's 64 envs x 16 steps, but a block of
+  # log.every=10 iterations is the smallest step: a shorter last block would compile a
+  # program of its own.
+  assert study.main(["pvp", "--task", "pointmass", "--set", "cpu_fallback=False",
+                     "--env-steps", "1500", "--dry-run"]) == 0
+  assert capsys.readouterr().out.count("10 iterations, 0.0M env steps") == 2
+  assert study.main(["pvp", "--task", "pointmass", "--set", "cpu_fallback=False",
+                     "--env-steps", "10241", "--dry-run"]) == 0
+  assert capsys.readouterr().out.count("20 iterations") == 2
+
+
 def test_part_of_a_question_keeps_the_names_of_the_whole_question(capsys):
   base = ["methods", "--task", "pointmass", "--set", "cpu_fallback=False", "--dry-run"]
   assert study.main(base + ["--only", "srl.method=none,pvp", "--only", "srl.interval=50"]) == 0
