@@ -7,7 +7,22 @@ import pathlib
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import atexit  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+
+import jax  # noqa: E402
 import pytest  # noqa: E402
+
+# Many tests build a fresh trainer or env whose programs equal ones an earlier test of
+# the same process compiled (a resumed run, a second point of a sweep, a variant's
+# init): JAX's persistent compilation cache, in a folder of this process only, lets
+# those load the executable XLA already built for the same program instead of
+# compiling it again (minutes of the suite on a 2-core CPU). The programs and their
+# results are the same; subprocesses keep their own settings (no environment change).
+_COMPILATION_CACHE = tempfile.mkdtemp(prefix="pvp_jax_test_jax_cache_")
+atexit.register(shutil.rmtree, _COMPILATION_CACHE, ignore_errors=True)
+jax.config.update("jax_compilation_cache_dir", _COMPILATION_CACHE)
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED_DIR = REPO_ROOT.parent / "shared"
