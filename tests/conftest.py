@@ -18,8 +18,8 @@ import pytest  # noqa: E402
 # the same process compiled (a resumed run, a second point of a sweep, a variant's
 # init): JAX's persistent compilation cache, in a folder of this process only, lets
 # those load the executable XLA already built for the same program instead of
-# compiling it again (minutes of the suite on a 2-core CPU). The programs and their
-# results are the same; subprocesses keep their own settings (no environment change).
+# compiling it again. The programs and their results are the same; subprocesses keep
+# their own settings (no environment change).
 _COMPILATION_CACHE = tempfile.mkdtemp(prefix="pvp_jax_test_jax_cache_")
 atexit.register(shutil.rmtree, _COMPILATION_CACHE, ignore_errors=True)
 jax.config.update("jax_compilation_cache_dir", _COMPILATION_CACHE)
