@@ -11,8 +11,9 @@ import atexit  # noqa: E402
 import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
-import jax  # noqa: E402
 import pytest  # noqa: E402
+
+from pvp_jax import train  # noqa: E402
 
 # Many tests build a fresh trainer or env whose programs equal ones an earlier test of
 # the same process compiled (a resumed run, a second point of a sweep, a variant's
@@ -22,7 +23,7 @@ import pytest  # noqa: E402
 # their own settings (no environment change).
 _COMPILATION_CACHE = tempfile.mkdtemp(prefix="pvp_jax_test_jax_cache_")
 atexit.register(shutil.rmtree, _COMPILATION_CACHE, ignore_errors=True)
-jax.config.update("jax_compilation_cache_dir", _COMPILATION_CACHE)
+train.use_compilation_cache(_COMPILATION_CACHE)   # as the CLI's --compilation_cache
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED_DIR = REPO_ROOT.parent / "shared"
