@@ -1,10 +1,13 @@
 """Learning curves (mean +- std over seeds, shaded) and a summary table for a sweep.
 
-    python -m pvp_jax.plot SWEEP_DIR [--metric episode/return] [--terms] [--threshold X]
-        [--baseline srl.method=none] [--column env/reward/action_smoothness] [--until N]
+    python -m pvp_jax.plot SOURCE [SOURCE ...] [--metric episode/return] [--terms]
+        [--threshold X] [--baseline srl.method=none] [--column env/reward/action_smoothness]
+        [--until N] [--out DIR]
 
-SWEEP_DIR holds one folder per grid point (or is itself a run folder), each with the
-long-format `metrics.jsonl` of pvp_jax.logger. The summary compares runs over the env
+A SOURCE is a sweep folder holding one folder per grid point (or itself a run folder),
+each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
+earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
+curves (docs/bench/) can be re-plotted and compared with new runs. The summary compares runs over the env
 steps that all of them reached (a run stopped early would otherwise have its final value
 and AUC taken earlier in training than the others'); the plots show every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
@@ -50,6 +53,46 @@ def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
   if not runs:
     raise FileNotFoundError(f"no {METRICS_FILE} in {root} or its subfolders")
   return runs
+
+
+def read_curves_csv(path: pathlib.Path) -> dict[str, list[dict]]:
+  """The runs of a `curves.csv` (as `thinned_rows` wrote it), as metric records by run name;
+  empty cells and "nan" are NaN, as the metrics of iterations before an episode ended."""
+  with open(path, newline="") as f:
+    reader = csv.DictReader(f)
+    missing = {"run", "seed", "iteration", X_KEY} - set(reader.fieldnames or ())
+    if missing:
+      raise ValueError(f"{path}: not a curves.csv of {PROG}: no column {sorted(missing)} "
+                       f"(columns: {reader.fieldnames})")
+    runs: dict[str, list[dict]] = {}
+    for row in reader:
+      name = row.pop("run")
+      record = {k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
+      record["seed"], record["iteration"] = int(record["seed"]), int(record["iteration"])
+      runs.setdefault(name, []).append(record)
+  return runs
+
+
+def read_sources(sources: Sequence[pathlib.Path]) -> tuple[dict[str, list[dict]],
+                                                           dict[str, pathlib.Path | None]]:
+  """(records by run name, run folder by run name: None for a run read from a CSV) of
+  every source; a run name that two sources share is an error naming both."""
+  runs: dict[str, list[dict]] = {}
+  folders: dict[str, pathlib.Path | None] = {}
+  origin: dict[str, pathlib.Path] = {}
+  for source in sources:
+    if source.is_dir():
+      found = {name: (read_metrics(path), path) for name, path in find_runs(source).items()}
+    elif source.is_file() and source.suffix == ".csv":
+      found = {name: (records, None) for name, records in read_curves_csv(source).items()}
+    else:
+      raise FileNotFoundError(f"{source}: allowed: a sweep or run folder, or a curves.csv")
+    for name, (records, folder) in found.items():
+      if name in runs:
+        raise ValueError(f"run {name!r} is in both {origin[name]} and {source}; "
+                         "allowed: each run name in one source")
+      runs[name], folders[name], origin[name] = records, folder, source
+  return runs, folders
 
 
 def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +216,8 @@ def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) ->
 def main(argv: Sequence[str] | None = None) -> int:
   parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-  parser.add_argument("sweep_dir", type=pathlib.Path)
+  parser.add_argument("sources", type=pathlib.Path, nargs="+", metavar="SOURCE",
+                      help="a sweep or run folder, or a curves.csv of an earlier plot")
   parser.add_argument("--metric", default=DEFAULT_METRIC)
   parser.add_argument("--terms", action="store_true",
                       help="also plot every reward term and KPI")
@@ -192,16 +236,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="read every run as if it had stopped at N env steps (e.g. to "
                       "compare at a budget, or before a resume that reset the envs)")
   parser.add_argument("--out", type=pathlib.Path, default=None,
-                      help="output folder (default: SWEEP_DIR/plots)")
+                      help="output folder (default: the first SOURCE's folder/plots)")
   args = parser.parse_args(argv)
-  if not args.sweep_dir.is_dir():
-    _usage_error(f"sweep_dir {args.sweep_dir} is not a folder")
   if args.until is not None and not args.until > 0:
     _usage_error(f"--until {args.until:g}: allowed: a number of env steps > 0")
   try:
-    paths = find_runs(args.sweep_dir)
-    runs = {name: read_metrics(path) for name, path in paths.items()}
-  except FileNotFoundError as e:
+    runs, paths = read_sources(args.sources)
+  except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
   if args.until is not None:
     runs = {name: [r for r in records if r.get(X_KEY, r["iteration"]) <= args.until]
@@ -216,9 +257,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     _usage_error(f"--points {args.points}: allowed: an integer >= 2 (the first and the last "
                  "iteration at least)")
   if args.baseline is not None and args.baseline not in runs:
-    _usage_error(f"--baseline {args.baseline!r} is not a run of {args.sweep_dir}; "
-                 f"allowed: one of {sorted(runs)}")
-  out = args.out or args.sweep_dir / "plots"
+    _usage_error(f"--baseline {args.baseline!r} is not a run of "
+                 f"{', '.join(map(str, args.sources))}; allowed: one of {sorted(runs)}")
+  first = args.sources[0]
+  out = args.out or (first if first.is_dir() else first.parent) / "plots"
   out.mkdir(parents=True, exist_ok=True)
 
   metrics = [args.metric]
@@ -239,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   rows = []
   for name, records in runs.items():
     x, y = main_curves[name]
-    seconds = wall_clock_seconds(paths[name])
+    seconds = wall_clock_seconds(paths[name]) if paths[name] is not None else None
     row = {"run": name, **summarize(x, y, args.threshold, until=shared_end),
            "run_env_steps": float(x[-1]) if len(x) else float("nan"),
            "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}

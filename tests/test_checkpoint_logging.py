@@ -149,3 +149,27 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
     with pytest.raises(SystemExit):
       plot.main([str(tmp_path), *bad])
     assert "allowed: one of" in capsys.readouterr().err
+
+
+def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys):
+  # curves.csv of a sweep with run "a" (all 10 iterations kept), then plotted again beside a
+  # new sweep folder holding "b": the summary compares them as if "a" were a folder.
+  _write_run(tmp_path / "old" / "a", seeds=2, slope=1.0)
+  assert plot.main([str(tmp_path / "old"), "--points", "10"]) == 0
+  committed = tmp_path / "old" / "plots" / "curves.csv"
+  _write_run(tmp_path / "new" / "b", seeds=2, slope=2.0)
+  assert plot.main([str(tmp_path / "new"), str(committed), "--baseline", "a"]) == 0
+  with open(tmp_path / "new" / "plots" / "summary.csv") as f:
+    summary = {row["run"]: row for row in csv.DictReader(f)}
+  assert float(summary["a"]["final_mean"]) == 9.5 and summary["b"]["verdict"] == "higher"
+  assert float(summary["b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
+  assert summary["a"]["wall_clock_min"] == "nan"  # a CSV keeps no wall clock
+  # the same run name in two sources, and a CSV that plot did not write, name the files
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path / "old"), str(committed)])
+  assert "'a' is in both" in capsys.readouterr().err
+  other = tmp_path / "other.csv"
+  other.write_text("x,y\n1,2\n")
+  with pytest.raises(SystemExit):
+    plot.main([str(other)])
+  assert "other.csv: not a curves.csv" in capsys.readouterr().err
