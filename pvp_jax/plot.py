@@ -7,9 +7,10 @@
 A SOURCE is a sweep folder holding one folder per grid point (or itself a run folder),
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
 earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
-curves (docs/bench/) can be re-plotted and compared with new runs. The summary compares runs over the env
-steps that all of them reached (a run stopped early would otherwise have its final value
-and AUC taken earlier in training than the others'); the plots show every run whole.
+curves (docs/bench/) can be re-plotted and compared with new runs. The summary compares
+runs over the env steps that all of them reached (a run stopped early would otherwise
+have its final value and AUC taken earlier in training than the others'); the plots show
+every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
 (build, compile, training, checkpoints; every part of a stopped and resumed run).
 `curves.csv` keeps the curves themselves small enough to commit: every run's seeds at
@@ -65,9 +66,12 @@ def read_curves_csv(path: pathlib.Path) -> dict[str, list[dict]]:
       raise ValueError(f"{path}: not a curves.csv of {PROG}: no column {sorted(missing)} "
                        f"(columns: {reader.fieldnames})")
     runs: dict[str, list[dict]] = {}
-    for row in reader:
+    for line, row in enumerate(reader, start=2):
       name = row.pop("run")
-      record = {k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
+      try:
+        record = {k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
+      except ValueError as e:
+        raise ValueError(f"{path}: line {line}: {e}; allowed: numbers or nan") from None
       record["seed"], record["iteration"] = int(record["seed"]), int(record["iteration"])
       runs.setdefault(name, []).append(record)
   return runs

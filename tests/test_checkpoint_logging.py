@@ -173,3 +173,7 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
   with pytest.raises(SystemExit):
     plot.main([str(other)])
   assert "other.csv: not a curves.csv" in capsys.readouterr().err
+  other.write_text("run,seed,iteration,env_steps\na,0,0,lots\n")
+  with pytest.raises(SystemExit):
+    plot.main([str(other)])
+  assert "other.csv: line 2: could not convert" in capsys.readouterr().err
