@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import pathlib
 import sys
-from typing import NoReturn, Sequence
+from typing import Any, NoReturn, Sequence
 
 import numpy as np
 
@@ -44,6 +45,9 @@ KPI_PREFIX = "env/kpi/"
 REWARD_PREFIX = "env/reward/"
 PROG = "python -m pvp_jax.plot"
 USAGE_ERROR_EXIT_CODE = 2  # as pvp_jax.train's (not imported: it would load JAX)
+CONFIG_FILE = "config.json"  # the resolved config pvp_jax.train writes to a run folder
+# Settings that do not change what a run learns, left out of `config_differences`.
+BOOKKEEPING_PREFIXES = ("log.", "checkpoint.", "distributed.", "num_iterations")
 
 
 def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
@@ -97,6 +101,31 @@ def read_sources(sources: Sequence[pathlib.Path]) -> tuple[dict[str, list[dict]]
                          "allowed: each run name in one source")
       runs[name], folders[name], origin[name] = records, folder, source
   return runs, folders
+
+
+def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dict[str, Any]]:
+  """Config keys whose values differ between the runs' config.json beyond what the run
+  names say (a sweep names a point `key=value__key=value`), by key, with each run's value:
+  e.g. one point that fell back to MJX-JAX among points on MuJoCo Warp. Runs without a
+  config.json (read from a CSV) and bookkeeping keys (logging, checkpoints, iteration
+  counts: the summary compares over shared env steps) are left out."""
+  flat: dict[str, dict[str, Any]] = {}
+  for name, folder in folders.items():
+    if folder is not None and (folder / CONFIG_FILE).exists():
+      flat[name] = dict(_flatten(json.loads((folder / CONFIG_FILE).read_text())))
+  named = {part.partition("=")[0] for name in flat for part in name.split("__")}
+  keys = sorted({k for config in flat.values() for k in config} - named)
+  return {k: {name: config.get(k, "(absent)") for name, config in flat.items()}
+          for k in keys if not k.startswith(BOOKKEEPING_PREFIXES)
+          and len({json.dumps(config.get(k, "(absent)")) for config in flat.values()}) > 1}
+
+
+def _flatten(tree: dict, prefix: str = ""):
+  for key, value in tree.items():
+    if isinstance(value, dict):
+      yield from _flatten(value, f"{prefix}{key}.")
+    else:
+      yield f"{prefix}{key}", value
 
 
 def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
@@ -320,8 +349,16 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.baseline is not None:
     header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
                "95% bootstrap interval over seeds)")
+  differences = config_differences(paths)
+  if differences:
+    header += "\n\nThe runs also differ in config keys their names do not give:\n" + "\n".join(
+        f"- `{key}`: " + ", ".join(f"{name}: {value!r}" for name, value in values.items())
+        for key, values in differences.items())
   (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
+  for key, values in differences.items():
+    print(f"note: the runs differ in {key}: " + ", ".join(
+        f"{name}: {value!r}" for name, value in values.items()))
   print(f"plots, summary and curves written to {out}")
   return 0
 

@@ -2,6 +2,7 @@
 
 import csv
 import glob
+import json
 import os
 
 import jax
@@ -177,3 +178,21 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
   with pytest.raises(SystemExit):
     plot.main([str(other)])
   assert "other.csv: line 2: could not convert" in capsys.readouterr().err
+
+
+def test_plot_names_config_keys_that_differ_beyond_the_run_names(tmp_path, capsys):
+  # Two sweep points that differ in their named key, in bookkeeping, and (unnamed) in the
+  # physics backend: only the backend is reported.
+  for name, impl, every in (("srl.method=none", "warp", 10), ("srl.method=pvp", "jax", 20)):
+    _write_run(tmp_path / name, seeds=2, slope=1.0)
+    method = name.partition("=")[2]
+    (tmp_path / name / "config.json").write_text(json.dumps(
+        {"srl": {"method": method, "coef": 0.1}, "env": {"overrides": {"physics": {"impl": impl}}},
+         "log": {"every": every}, "num_iterations": every}))
+  assert plot.main([str(tmp_path)]) == 0
+  notes = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
+  assert notes == ["note: the runs differ in env.overrides.physics.impl: "
+                   "srl.method=none: 'warp', srl.method=pvp: 'jax'"]
+  assert "`env.overrides.physics.impl`" in (tmp_path / "plots" / "summary.md").read_text()
+  assert plot.config_differences({"srl.method=none": tmp_path / "srl.method=none",
+                                  "from_csv": None}) == {}
