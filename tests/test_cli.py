@@ -313,6 +313,7 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert sweep.main(args) == 0
   assert capsys.readouterr().out.count("finished, skipped") == 2
   assert plot.main([str(tmp_path), "--terms"]) == 0
+  assert "note:" not in capsys.readouterr().out  # the points differ in srl.coef alone
   assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000
   summary = (tmp_path / "plots" / "summary.md").read_text()
   assert "srl.coef=0.1" in summary and "srl.coef=0.5" in summary
