@@ -111,8 +111,12 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
   counts: the summary compares over shared env steps) are left out."""
   flat: dict[str, dict[str, Any]] = {}
   for name, folder in folders.items():
-    if folder is not None and (folder / CONFIG_FILE).exists():
-      flat[name] = dict(_flatten(json.loads((folder / CONFIG_FILE).read_text())))
+    path = folder / CONFIG_FILE if folder is not None else None
+    if path is not None and path.exists():
+      try:
+        flat[name] = dict(_flatten(json.loads(path.read_text())))
+      except (json.JSONDecodeError, AttributeError) as e:
+        raise ValueError(f"{path}: not a config written by pvp_jax.train ({e})") from None
   named = {part.partition("=")[0] for name in flat for part in name.split("__")}
   keys = sorted({k for config in flat.values() for k in config} - named)
   return {k: {name: config.get(k, "(absent)") for name, config in flat.items()}
@@ -275,6 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _usage_error(f"--until {args.until:g}: allowed: a number of env steps > 0")
   try:
     runs, paths = read_sources(args.sources)
+    differences = config_differences(paths)
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
   if args.until is not None:
@@ -349,7 +354,6 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.baseline is not None:
     header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
                "95% bootstrap interval over seeds)")
-  differences = config_differences(paths)
   if differences:
     header += "\n\nThe runs also differ in config keys their names do not give:\n" + "\n".join(
         f"- `{key}`: " + ", ".join(f"{name}: {value!r}" for name, value in values.items())

@@ -196,3 +196,7 @@ def test_plot_names_config_keys_that_differ_beyond_the_run_names(tmp_path, capsy
   assert "`env.overrides.physics.impl`" in (tmp_path / "plots" / "summary.md").read_text()
   assert plot.config_differences({"srl.method=none": tmp_path / "srl.method=none",
                                   "from_csv": None}) == {}
+  (tmp_path / "srl.method=pvp" / "config.json").write_text('{"srl": ')  # cut off
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path)])
+  assert "config.json: not a config written by pvp_jax.train" in capsys.readouterr().err
