@@ -354,15 +354,15 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.baseline is not None:
     header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
                "95% bootstrap interval over seeds)")
-  if differences:
+  values_by_key = {key: ", ".join(f"{name}: {value!r}" for name, value in values.items())
+                   for key, values in differences.items()}
+  if values_by_key:
     header += "\n\nThe runs also differ in config keys their names do not give:\n" + "\n".join(
-        f"- `{key}`: " + ", ".join(f"{name}: {value!r}" for name, value in values.items())
-        for key, values in differences.items())
+        f"- `{key}`: {values}" for key, values in values_by_key.items())
   (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
-  for key, values in differences.items():
-    print(f"note: the runs differ in {key}: " + ", ".join(
-        f"{name}: {value!r}" for name, value in values.items()))
+  for key, values in values_by_key.items():
+    print(f"note: the runs differ in {key}: {values}")
   print(f"plots, summary and curves written to {out}")
   return 0
 
