@@ -7,7 +7,8 @@
 A SOURCE is a sweep folder holding one folder per grid point (or itself a run folder),
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
 earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
-curves (docs/bench/) can be re-plotted and compared with new runs. The summary compares
+curves (docs/bench/) can be re-plotted and compared with new runs. `SOURCE#RUN,RUN` reads
+only the runs named. The summary compares
 runs over the env steps that all of them reached (a run stopped early would otherwise
 have its final value and AUC taken earlier in training than the others'); the plots show
 every run whole.
@@ -48,6 +49,7 @@ USAGE_ERROR_EXIT_CODE = 2  # as pvp_jax.train's (not imported: it would load JAX
 CONFIG_FILE = "config.json"  # the resolved config pvp_jax.train writes to a run folder
 # Settings that do not change what a run learns, left out of `config_differences`.
 BOOKKEEPING_PREFIXES = ("log.", "checkpoint.", "distributed.", "num_iterations")
+RUN_SELECTOR = "#"  # SOURCE#RUN,RUN: only those runs of SOURCE
 
 
 def find_runs(root: pathlib.Path) -> dict[str, pathlib.Path]:
@@ -81,24 +83,36 @@ def read_curves_csv(path: pathlib.Path) -> dict[str, list[dict]]:
   return runs
 
 
-def read_sources(sources: Sequence[pathlib.Path]) -> tuple[dict[str, list[dict]],
-                                                           dict[str, pathlib.Path | None]]:
+def read_sources(sources: Sequence[str]) -> tuple[dict[str, list[dict]],
+                                                  dict[str, pathlib.Path | None]]:
   """(records by run name, run folder by run name: None for a run read from a CSV) of
-  every source; a run name that two sources share is an error naming both."""
+  every source; a run name that two sources share is an error naming both.
+  `SOURCE#RUN,RUN` reads only those runs of SOURCE: e.g. the baseline of a committed
+  curves.csv whose other run has been trained again."""
   runs: dict[str, list[dict]] = {}
   folders: dict[str, pathlib.Path | None] = {}
-  origin: dict[str, pathlib.Path] = {}
+  origin: dict[str, str] = {}
   for source in sources:
-    if source.is_dir():
-      found = {name: (read_metrics(path), path) for name, path in find_runs(source).items()}
-    elif source.is_file() and source.suffix == ".csv":
-      found = {name: (records, None) for name, records in read_curves_csv(source).items()}
+    path_text, _, selection = source.partition(RUN_SELECTOR)
+    path = pathlib.Path(path_text)
+    if path.is_dir():
+      found = {name: (read_metrics(run), run) for name, run in find_runs(path).items()}
+    elif path.is_file() and path.suffix == ".csv":
+      found = {name: (records, None) for name, records in read_curves_csv(path).items()}
     else:
-      raise FileNotFoundError(f"{source}: allowed: a sweep or run folder, or a curves.csv")
+      raise FileNotFoundError(f"{path}: allowed: a sweep or run folder, or a curves.csv "
+                              f"(optionally followed by {RUN_SELECTOR}RUN,RUN)")
+    if selection:
+      wanted = selection.split(",")
+      unknown = [name for name in wanted if name not in found]
+      if unknown:
+        raise ValueError(f"{source}: no run {unknown} in {path}; allowed: {sorted(found)}")
+      found = {name: found[name] for name in wanted}
     for name, (records, folder) in found.items():
       if name in runs:
-        raise ValueError(f"run {name!r} is in both {origin[name]} and {source}; "
-                         "allowed: each run name in one source")
+        raise ValueError(f"run {name!r} is in both {origin[name]} and {source}; allowed: "
+                         f"each run name in one source (SOURCE{RUN_SELECTOR}RUN,RUN reads "
+                         "only the runs named)")
       runs[name], folders[name], origin[name] = records, folder, source
   return runs, folders
 
@@ -253,8 +267,9 @@ def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) ->
 def main(argv: Sequence[str] | None = None) -> int:
   parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
-  parser.add_argument("sources", type=pathlib.Path, nargs="+", metavar="SOURCE",
-                      help="a sweep or run folder, or a curves.csv of an earlier plot")
+  parser.add_argument("sources", nargs="+", metavar="SOURCE",
+                      help="a sweep or run folder, or a curves.csv of an earlier plot; "
+                      f"SOURCE{RUN_SELECTOR}RUN,RUN reads only those runs of it")
   parser.add_argument("--metric", default=DEFAULT_METRIC)
   parser.add_argument("--terms", action="store_true",
                       help="also plot every reward term and KPI")
@@ -297,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.baseline is not None and args.baseline not in runs:
     _usage_error(f"--baseline {args.baseline!r} is not a run of "
                  f"{', '.join(map(str, args.sources))}; allowed: one of {sorted(runs)}")
-  first = args.sources[0]
+  first = pathlib.Path(args.sources[0].partition(RUN_SELECTOR)[0])
   out = args.out or (first if first.is_dir() else first.parent) / "plots"
   out.mkdir(parents=True, exist_ok=True)
 

@@ -169,6 +169,16 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
   with pytest.raises(SystemExit):
     plot.main([str(tmp_path / "old"), str(committed)])
   assert "'a' is in both" in capsys.readouterr().err
+  # SOURCE#RUN reads only the runs named: "a" trained again beside the committed "a" is
+  # compared with the committed one under another name; a run name not there is an error
+  _write_run(tmp_path / "again" / "a", seeds=2, slope=3.0)
+  _write_run(tmp_path / "again" / "c", seeds=2, slope=2.0)
+  assert plot.main([f"{tmp_path / 'again'}#c", f"{committed}#a", "--baseline", "a"]) == 0
+  with open(tmp_path / "again" / "plots" / "summary.csv") as f:
+    assert [row["run"] for row in csv.DictReader(f)] == ["c", "a"]
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path / "again"), f"{committed}#b"])
+  assert "no run ['b']" in capsys.readouterr().err
   other = tmp_path / "other.csv"
   other.write_text("x,y\n1,2\n")
   with pytest.raises(SystemExit):
