@@ -2,7 +2,7 @@
 
     python -m pvp_jax.plot SOURCE [SOURCE ...] [--metric episode/return] [--terms]
         [--threshold X] [--baseline srl.method=none] [--column env/reward/action_smoothness]
-        [--until N] [--out DIR]
+        [--until N] [--budgets N,N] [--out DIR]
 
 A SOURCE is a sweep folder holding one folder per grid point (or itself a run folder),
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
@@ -23,7 +23,9 @@ difference of the seed means with a 95% percentile bootstrap interval (seeds res
 within each run), and a verdict that calls a run higher or lower only where that interval
 excludes 0. With 3 seeds a run has 10 distinct resamples, so the interval is coarse:
 it decides nothing that the seeds themselves do not separate. The summary also gives the
-env steps each run took to reach the baseline's final value.
+env steps each run took to reach the baseline's final value. `--budgets N,N` makes the
+same comparison at each budget (`budgets.md`, `budgets.csv`): sample efficiency as the
+final value at fixed env steps.
 """
 
 from __future__ import annotations
@@ -242,6 +244,69 @@ def thinned_rows(name: str, records: Sequence[dict], metrics: Sequence[str],
   return rows
 
 
+def read_until(runs: dict[str, list[dict]], env_steps: float) -> dict[str, list[dict]]:
+  """Every run as if it had stopped at `env_steps`."""
+  return {name: [r for r in records if r.get(X_KEY, r["iteration"]) <= env_steps]
+          for name, records in runs.items()}
+
+
+def summary_rows(runs: dict[str, list[dict]], paths: dict[str, pathlib.Path | None],
+                 metric: str, threshold: float | None, baseline: str | None,
+                 columns: Sequence[str]) -> list[dict]:
+  """One summary row per run: `metric`'s final value over the env steps all runs reached,
+  its AUC and env steps to `threshold`, the wall clock, the comparison with `baseline`'s
+  final value, and the final seed mean of each of `columns`."""
+  main_curves = {name: curves(records, metric) for name, records in runs.items()}
+  shared_end = min((float(x[-1]) for x, _ in main_curves.values() if len(x)), default=np.inf)
+  baseline_final = None
+  if baseline is not None:
+    baseline_final = final_values(*main_curves[baseline], until=shared_end)
+  rows = []
+  for name, records in runs.items():
+    x, y = main_curves[name]
+    seconds = wall_clock_seconds(paths[name]) if paths[name] is not None else None
+    row = {"run": name, **summarize(x, y, threshold, until=shared_end),
+           "run_env_steps": float(x[-1]) if len(x) else float("nan"),
+           "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
+    if baseline_final is not None:
+      diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
+      row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
+                 verdict=verdict(low, high),
+                 steps_to_baseline_final=steps_to(x, y, float(baseline_final.mean())))
+    for column in columns:
+      try:
+        row[column] = summarize(*curves(records, column), None, until=shared_end)["final_mean"]
+      except KeyError:
+        row[column] = float("nan")
+    rows.append(row)
+  return rows
+
+
+def budget_tables(rows_by_budget: dict[float, list[dict]], metric: str,
+                  baseline: str | None) -> str:
+  """Markdown: `metric`'s final mean +- std per run (rows) at each budget (columns), and
+  with a baseline each run's difference from it with the bootstrap interval and verdict."""
+  budgets = list(rows_by_budget)
+  runs = [row["run"] for row in rows_by_budget[budgets[0]]]
+  cell = {(b, row["run"]): row for b in budgets for row in rows_by_budget[b]}
+  head = "| run | " + " | ".join(f"{b:.4g}" for b in budgets) + " |\n|" + "---|" * (
+      len(budgets) + 1) + "\n"
+  reached = ", ".join(f"{rows_by_budget[b][0]['env_steps']:.4g}" for b in budgets)
+  text = (f"`{metric}`, final value (mean +- std over seeds) at each env-step budget; each "
+          f"column compares the runs over the env steps all of them reached: {reached}\n\n"
+          + head + "".join(
+              f"| {run} | " + " | ".join(f"{cell[b, run]['final_mean']:.4g} +- "
+                                         f"{cell[b, run]['final_std']:.3g}" for b in budgets)
+              + " |\n" for run in runs))
+  if baseline is not None:
+    text += (f"\nminus `{baseline}`, with the 95% bootstrap interval over seeds\n\n" + head
+             + "".join(f"| {run} | " + " | ".join(
+                 f"{cell[b, run]['vs_baseline']:+.3g} [{cell[b, run]['vs_baseline_low']:+.3g}, "
+                 f"{cell[b, run]['vs_baseline_high']:+.3g}] {cell[b, run]['verdict']}"
+                 for b in budgets) + " |\n" for run in runs if run != baseline))
+  return text
+
+
 def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) -> None:
   import matplotlib
   matplotlib.use("Agg")
@@ -287,6 +352,9 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--until", type=float, default=None, metavar="N",
                       help="read every run as if it had stopped at N env steps (e.g. to "
                       "compare at a budget, or before a resume that reset the envs)")
+  parser.add_argument("--budgets", type=_budgets, default=None, metavar="N,N",
+                      help="also compare the runs at each of these env-step budgets (as "
+                      "--until would, one at a time): budgets.md and budgets.csv")
   parser.add_argument("--out", type=pathlib.Path, default=None,
                       help="output folder (default: the first SOURCE's folder/plots)")
   args = parser.parse_args(argv)
@@ -298,8 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
   if args.until is not None:
-    runs = {name: [r for r in records if r.get(X_KEY, r["iteration"]) <= args.until]
-            for name, records in runs.items()}
+    runs = read_until(runs, args.until)
   shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))
   for flag, metric in [("--metric", args.metric)] + [("--column", c) for c in args.column]:
     if metric not in shared:
@@ -326,29 +393,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   kpis = sorted({k for records in runs.values() for r in records for k in r
                  if k.startswith(KPI_PREFIX)})
-  main_curves = {name: curves(records, args.metric) for name, records in runs.items()}
-  shared_end = min((float(x[-1]) for x, _ in main_curves.values() if len(x)), default=np.inf)
-  baseline_final = None
-  if args.baseline is not None:
-    baseline_final = final_values(*main_curves[args.baseline], until=shared_end)
-  rows = []
-  for name, records in runs.items():
-    x, y = main_curves[name]
-    seconds = wall_clock_seconds(paths[name]) if paths[name] is not None else None
-    row = {"run": name, **summarize(x, y, args.threshold, until=shared_end),
-           "run_env_steps": float(x[-1]) if len(x) else float("nan"),
-           "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
-    if baseline_final is not None:
-      diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
-      row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
-                 verdict=verdict(low, high),
-                 steps_to_baseline_final=steps_to(x, y, float(baseline_final.mean())))
-    for metric in (*args.column, *kpis):
-      try:
-        row[metric] = summarize(*curves(records, metric), None, until=shared_end)["final_mean"]
-      except KeyError:
-        row[metric] = float("nan")
-    rows.append(row)
+  rows = summary_rows(runs, paths, args.metric, args.threshold, args.baseline,
+                      (*args.column, *kpis))
   columns = list(dict.fromkeys(k for row in rows for k in row))
   with open(out / "summary.csv", "w", newline="") as f:
     writer = csv.DictWriter(f, fieldnames=columns)
@@ -376,10 +422,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- `{key}`: {values}" for key, values in values_by_key.items())
   (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
+  if args.budgets:
+    rows_by_budget = {b: summary_rows(read_until(runs, b), paths, args.metric, args.threshold,
+                                      args.baseline, (*args.column, *kpis))
+                      for b in args.budgets}
+    with open(out / "budgets.csv", "w", newline="") as f:
+      writer = csv.DictWriter(f, fieldnames=["budget", *columns])
+      writer.writeheader()
+      writer.writerows({"budget": b, **row} for b, rows in rows_by_budget.items() for row in rows)
+    tables = budget_tables(rows_by_budget, args.metric, args.baseline)
+    (out / "budgets.md").write_text(tables)
+    print(tables, end="")
   for key, values in values_by_key.items():
     print(f"note: the runs differ in {key}: {values}")
   print(f"plots, summary and curves written to {out}")
   return 0
+
+
+def _budgets(text: str) -> list[float]:
+  """`--budgets 2.5e7,5e7,1e8`: env-step counts > 0, sorted."""
+  try:
+    budgets = sorted({float(part) for part in text.split(",")})
+  except ValueError:
+    budgets = []
+  if not budgets or not all(np.isfinite(b) and b > 0 for b in budgets):
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed: env-step counts > 0, comma-separated "
+                                     "(e.g. 2.5e7,5e7,1e8)")
+  return budgets
 
 
 def _usage_error(message: str) -> NoReturn:

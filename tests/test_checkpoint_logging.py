@@ -150,6 +150,18 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
     with pytest.raises(SystemExit):
       plot.main([str(tmp_path), *bad])
     assert "allowed: one of" in capsys.readouterr().err
+  # --budgets: the same comparison at each budget, as --until would make it, in one table
+  assert plot.main([str(tmp_path), "--baseline", "a", "--budgets", "1000,300"]) == 0
+  with open(tmp_path / "plots" / "budgets.csv") as f:
+    rows = {(float(row["budget"]), row["run"]): row for row in csv.DictReader(f)}
+  assert float(rows[300.0, "b"]["final_mean"]) == 4.5 and float(rows[300.0, "a"]["final_mean"]) == 2.5
+  assert float(rows[1000.0, "b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
+  table = (tmp_path / "plots" / "budgets.md").read_text()
+  assert "| b | 4.5 +- 0.5 | 18.5 +- 0.5 |" in table and "| b | +2 [" in table
+  for bad in ("0", "300,lots"):
+    with pytest.raises(SystemExit):
+      plot.main([str(tmp_path), "--budgets", bad])
+    assert f"--budgets: '{bad}': allowed: env-step counts > 0" in capsys.readouterr().err
 
 
 def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys):
