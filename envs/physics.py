@@ -92,7 +92,8 @@ def resolve_impl(name: str, backend: str, warp: bool, num_devices: int = 1) -> s
     return "jax"
   if not warp:
     print("[pvp_jax] physics.impl='auto': warp-lang does not load, so MJX-JAX runs "
-          "(about 3x slower on a GPU; pip install -e . installs MuJoCo Warp)")
+          "(3-4x slower on a GPU, docs/performance.md; pip install -e . installs MuJoCo "
+          "Warp)")
     return "jax"
   return "warp"
 
