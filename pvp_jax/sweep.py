@@ -28,7 +28,7 @@ import time
 from typing import Any, Sequence
 
 from pvp_jax import config as config_lib
-from pvp_jax import train
+from pvp_jax import logger, train
 from pvp_jax.config import ConfigError
 
 PROG = "python -m pvp_jax.sweep"
@@ -111,6 +111,13 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
   return kept, configs, overrides, same_runs
 
 
+def _report_done(workdir: pathlib.Path) -> None:
+  """A finished point's wall clock: build, compile and training of every start of it."""
+  seconds = logger.wall_clock_seconds(workdir) or 0.0
+  print(f"[sweep] {workdir.name}: done, {seconds / 60:.1f} min of wall clock over its "
+        "starts", flush=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
   parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -161,6 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
       if not train.is_finished(workdir):  # SIGTERM stopped the point: the sweep stops too
         print("[sweep] stopped by SIGTERM; the same command continues the sweep", flush=True)
         return train.STOPPED_EXIT_CODE
+      _report_done(workdir)
     return 0
 
   cache = train.compilation_cache_folder(args.compilation_cache) or ""
@@ -198,6 +206,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           queue.clear()  # SIGTERM (before its loop, without a checkpoint): no new points
         elif proc.returncode != 0:
           failed.append(name)
+        else:
+          _report_done(args.workdir / name)
         free_gpus.append(gpu)
   if failed:
     print(f"[sweep] failed points: {failed}", file=sys.stderr)

@@ -302,6 +302,7 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
           "--set", "srl.method=pvp", "--set", "num_iterations=2"]
   args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
   assert sweep.main(args) == 0
+  assert capsys.readouterr().out.count("min of wall clock over its starts") == 2
   points = sorted(p.name for p in tmp_path.iterdir())
   assert points == ["srl.coef=0.1", "srl.coef=0.5"]
   records = read_metrics(tmp_path / "srl.coef=0.1")
@@ -370,13 +371,14 @@ def test_smoke_run_on_oli_velocity(tmp_path):
   assert train.saved_config(tmp_path).env.overrides.physics.impl == chosen != "auto"
 
 
-def test_sweep_jobs_run_points_in_subprocesses(tmp_path):
+def test_sweep_jobs_run_points_in_subprocesses(tmp_path, capsys):
   cache = tmp_path / "cache"
   args = ["--config", POINTMASS, "--workdir", str(tmp_path / "sweep"), "--jobs", "2",
           "--compilation_cache", str(cache), "--grid", "srl.interval=1,2",
           "--set", "srl.method=vae", "--set", "num_iterations=2"]
   args += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
   assert sweep.main(args) == 0
+  assert capsys.readouterr().out.count("min of wall clock over its starts") == 2
   for point in ("srl.interval=1", "srl.interval=2"):
     assert train.is_finished(tmp_path / "sweep" / point)
     assert len(read_metrics(tmp_path / "sweep" / point)) == 2
