@@ -8,10 +8,9 @@ A SOURCE is a sweep folder holding one folder per grid point (or itself a run fo
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
 earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
 curves (docs/bench/) can be re-plotted and compared with new runs. `SOURCE#RUN,RUN` reads
-only the runs named. The summary compares
-runs over the env steps that all of them reached (a run stopped early would otherwise
-have its final value and AUC taken earlier in training than the others'); the plots show
-every run whole.
+only the runs named. The summary compares runs over the env steps that all of them
+reached (a run stopped early would otherwise have its final value and AUC taken earlier
+in training than the others'); the plots show every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
 (build, compile, training, checkpoints; every part of a stopped and resumed run).
 `curves.csv` keeps the curves themselves small enough to commit: every run's seeds at
@@ -429,7 +428,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     with open(out / "budgets.csv", "w", newline="") as f:
       writer = csv.DictWriter(f, fieldnames=["budget", *columns])
       writer.writeheader()
-      writer.writerows({"budget": b, **row} for b, rows in rows_by_budget.items() for row in rows)
+      writer.writerows({"budget": b, **row, "wall_clock_min": ""}  # the whole run's: left out
+                       for b, rows in rows_by_budget.items() for row in rows)
     tables = budget_tables(rows_by_budget, args.metric, args.baseline)
     (out / "budgets.md").write_text(tables)
     print(tables, end="")
