@@ -22,7 +22,8 @@ difference of the seed means with a 95% percentile bootstrap interval (seeds res
 within each run), and a verdict that calls a run higher or lower only where that interval
 excludes 0. With 3 seeds a run has 10 distinct resamples, so the interval is coarse:
 it decides nothing that the seeds themselves do not separate. The summary also gives the
-env steps each run took to reach the baseline's final value. `--budgets N,N` makes the
+env steps each run took to reach the baseline's final value (its seed-mean curve's first
+crossing, with a bootstrap interval over seeds as above). `--budgets N,N` makes the
 same comparison at each budget (`budgets.md`, `budgets.csv`): sample efficiency as the
 final value at fixed env steps.
 """
@@ -195,6 +196,23 @@ def steps_to(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
   return float(x[hit[0]]) if hit.size else float("nan")
 
 
+def steps_to_interval(x: np.ndarray, y: np.ndarray, threshold: float, resamples: int = 10000,
+                      seed: int = 0) -> tuple[float, float]:
+  """95% percentile bootstrap interval of `steps_to` (seeds resampled with replacement,
+  their mean curve's first crossing of `threshold`); a resample whose mean curve never
+  reaches it counts as infinitely late, so a high end of inf says some resamples never do."""
+  if not y.shape[1]:
+    return float("nan"), float("nan")
+  rng = np.random.default_rng(seed)
+  picks = rng.integers(0, len(y), (resamples, len(y)))
+  counts = (picks[:, :, None] == np.arange(len(y))).sum(axis=1)  # [resamples, seeds]
+  means = counts @ y / len(y)  # each resample's mean curve, [resamples, T]
+  reached = means >= threshold
+  steps = np.where(reached.any(axis=1), x[reached.argmax(axis=1)], np.inf)
+  low, high = np.percentile(steps, [2.5, 97.5], method="inverted_cdf")  # inf stays inf
+  return float(low), float(high)
+
+
 def bootstrap_difference(run: np.ndarray, baseline: np.ndarray, resamples: int = 10000,
                          seed: int = 0) -> tuple[float, float, float]:
   """(mean(run) - mean(baseline), and its 95% percentile bootstrap interval) over the
@@ -269,9 +287,11 @@ def summary_rows(runs: dict[str, list[dict]], paths: dict[str, pathlib.Path | No
            "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
     if baseline_final is not None:
       diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
+      target = float(baseline_final.mean())
+      steps_low, steps_high = steps_to_interval(x, y, target)
       row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
-                 verdict=verdict(low, high),
-                 steps_to_baseline_final=steps_to(x, y, float(baseline_final.mean())))
+                 verdict=verdict(low, high), steps_to_baseline_final=steps_to(x, y, target),
+                 steps_to_baseline_final_low=steps_low, steps_to_baseline_final_high=steps_high)
     for column in columns:
       try:
         row[column] = summarize(*curves(records, column), None, until=shared_end)["final_mean"]

@@ -133,6 +133,11 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   assert plot.verdict(*plot.bootstrap_difference([1.0, 3.0, 2.0], [2.5, 1.5, 2.0])[1:]) == (
       "within the seed spread")
   assert plot.verdict(*plot.bootstrap_difference([np.nan, np.nan], [1.0, 2.0])[1:]) == "no data"
+  # steps to a threshold: seed 1 (slope 3) reaches 9.5 at the 5th point, the mean of both
+  # seeds at the 6th, seed 0 (slope 1) never: a resample of seed 0 alone is infinitely late
+  x, y = np.arange(1, 11) * 100.0, np.array([np.arange(10) * 1.0, np.arange(10) * 3.0])
+  assert plot.steps_to(x, y, 9.5) == 600.0
+  assert plot.steps_to_interval(x, y, 9.5) == (500.0, np.inf)
   # Seeds of "b" end at 18 and 19 (slope 2), of "a" at 9 and 10: b is higher; "a" is the
   # baseline and within its own spread.
   _write_run(tmp_path / "a", seeds=2, slope=1.0)
@@ -144,6 +149,7 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   assert float(summary["b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
   # b's seed mean (2 it + 0.5) first reaches a's final 9.5 at iteration 5: 600 env steps.
   assert float(summary["b"]["steps_to_baseline_final"]) == 600.0
+  assert float(summary["b"]["steps_to_baseline_final_high"]) == 600.0  # every resample, too
   assert float(summary["a"]["env/reward/alive"]) == pytest.approx(0.1)
   assert "baseline: `a`" in (tmp_path / "plots" / "summary.md").read_text()
   for bad in (["--baseline", "c"], ["--column", "env/reward/nosuch"]):
