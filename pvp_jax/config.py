@@ -34,6 +34,7 @@ LR_SCHEDULES = ("adaptive", "fixed")
 # device's own envs (equal shares), so the minibatch gather stays on the device.
 SHUFFLES = ("global", "device")
 COMPUTE_DTYPES = ("float32", "bfloat16")
+OVERRIDES_SEPARATOR = "__"  # between the key=value parts of `overrides_name`
 
 
 def default_config() -> ml_collections.ConfigDict:
@@ -399,6 +400,19 @@ def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
       return all(name not in AUGMENT_KEYS[a] for a in used)
     return section in SRL_METHODS and section != method
   return key.startswith("tsd.") and config.algorithm != "tsd"
+
+
+def overrides_name(overrides: dict[str, Any]) -> str:
+  """A folder name for a set of config overrides, `key=value__key=value` (a sweep point's
+  workdir); "base" for none."""
+  if not overrides:
+    return "base"
+  return OVERRIDES_SEPARATOR.join(f"{k}={v}" for k, v in overrides.items()).replace("/", "-")
+
+
+def overridden_keys(name: str) -> set[str]:
+  """The config keys that `overrides_name` wrote into `name`."""
+  return {part.partition("=")[0] for part in name.split(OVERRIDES_SEPARATOR)}
 
 
 def _tiny_networks(c: ml_collections.ConfigDict) -> None:

@@ -39,6 +39,7 @@ from typing import Any, NoReturn, Sequence
 
 import numpy as np
 
+from pvp_jax.config import overridden_keys
 from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
 
 X_KEY = "env_steps"
@@ -133,7 +134,7 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
         flat[name] = dict(_flatten(json.loads(path.read_text())))
       except (json.JSONDecodeError, AttributeError) as e:
         raise ValueError(f"{path}: not a config written by pvp_jax.train ({e})") from None
-  named = {part.partition("=")[0] for name in flat for part in name.split("__")}
+  named = set().union(*(overridden_keys(name) for name in flat))
   keys = sorted({k for config in flat.values() for k in config} - named)
   return {k: {name: config.get(k, "(absent)") for name, config in flat.items()}
           for k in keys if not k.startswith(BOOKKEEPING_PREFIXES)

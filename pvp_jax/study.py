@@ -22,7 +22,7 @@ import sys
 from typing import NamedTuple, Sequence
 
 from pvp_jax import sweep, train
-from pvp_jax.config import ConfigError
+from pvp_jax.config import ConfigError, overrides_name
 
 PROG = "python -m pvp_jax.study"
 EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
@@ -133,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   print("on a GPU (a run without one is shrunk: config.cpu_fallback):")
   for point, config in zip(points, configs):
     steps = config.num_iterations * config.num_envs * config.num_steps
-    print(f"  {sweep.point_name(point)}: {config.num_iterations} iterations, "
+    print(f"  {overrides_name(point)}: {config.num_iterations} iterations, "
           f"{steps / 1e6:.1f}M env steps x {config.num_seeds} seeds")
   for line in same_runs:
     print(f"  {line}")

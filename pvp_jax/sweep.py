@@ -29,7 +29,7 @@ from typing import Any, Sequence
 
 from pvp_jax import config as config_lib
 from pvp_jax import logger, train
-from pvp_jax.config import ConfigError
+from pvp_jax.config import ConfigError, overrides_name
 
 PROG = "python -m pvp_jax.sweep"
 
@@ -61,10 +61,6 @@ def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
           for combo in itertools.product(*[v for _, v in axes])]
 
 
-def point_name(point: dict[str, Any]) -> str:
-  if not point:
-    return "base"
-  return "__".join(f"{k}={v}" for k, v in point.items()).replace("/", "-")
 
 
 def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
@@ -100,10 +96,10 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
     except ConfigError as e:
       if not point:
         raise
-      raise ConfigError(f"point {point_name(point)}: {e}") from e
+      raise ConfigError(f"point {overrides_name(point)}: {e}") from e
     effective = {k: v for k, v in point.items() if not config_lib.is_inert(config, k)}
     if effective in kept:
-      same_runs.append(f"{point_name(point)}: the same run as {point_name(effective)}")
+      same_runs.append(f"{overrides_name(point)}: the same run as {overrides_name(effective)}")
       continue
     kept.append(effective)
     configs.append(config)
@@ -152,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   args.workdir.mkdir(parents=True, exist_ok=True)
   todo = []
   for point, config, point_overrides in zip(points, configs, overrides):
-    workdir = args.workdir / point_name(point)
+    workdir = args.workdir / overrides_name(point)
     if (train.is_finished(workdir)
         and train.saved_config(workdir).num_iterations >= config.num_iterations):
       print(f"[sweep] {workdir.name}: finished, skipped")
