@@ -385,6 +385,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     differences = config_differences(paths)
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
+  # a budget before a run's first logged iteration would leave that run without records
+  start = max(min((r.get(X_KEY, r["iteration"]) for r in records), default=0.0)
+              for records in runs.values())
+  for flag, budget in ([("--until", args.until)] if args.until is not None else []) + [
+      ("--budgets", b) for b in args.budgets or ()]:
+    if budget < start:
+      _usage_error(f"{flag} {budget:g}: before the first logged iteration of some runs "
+                   f"({start:g} env steps); allowed: a number of env steps >= {start:g}")
   if args.until is not None:
     runs = read_until(runs, args.until)
   shared = set.intersection(*({k for r in records for k in r} for records in runs.values()))

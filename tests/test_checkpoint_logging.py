@@ -76,7 +76,7 @@ def test_logger_jsonl_tensorboard_and_resume(tmp_path):
     read_metrics(tmp_path)
 
 
-def test_plot_curves_and_summary(tmp_path):
+def test_plot_curves_and_summary(tmp_path, capsys):
   _write_run(tmp_path / "a", seeds=2, slope=1.0)
   nan_first = [dict(r, **{"episode/return": float("nan")}) if r["iteration"] == 0 else r
                for r in read_metrics(tmp_path / "a")]
@@ -125,6 +125,9 @@ def test_plot_curves_and_summary(tmp_path):
   assert float(summary["a"]["final_mean"]) == 2.5
   with pytest.raises(SystemExit):
     plot.main([str(tmp_path), "--until", "0"])
+  with pytest.raises(SystemExit):  # the runs' first logged iteration is at 100 env steps
+    plot.main([str(tmp_path), "--budgets", "50,300"])
+  assert "--budgets 50: before the first logged iteration" in capsys.readouterr().err
 
 
 def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
