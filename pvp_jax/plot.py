@@ -35,7 +35,7 @@ import csv
 import json
 import pathlib
 import sys
-from typing import Any, NoReturn, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
@@ -149,6 +149,11 @@ def _flatten(tree: dict, prefix: str = ""):
       yield f"{prefix}{key}", value
 
 
+def _env_steps(record: dict) -> float:
+  """A record's env steps (per seed); its iteration for metrics logged without them."""
+  return record.get(X_KEY, record["iteration"])
+
+
 def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
   """(x [T], y [S, T]) of `metric` over env steps, seeds stacked; iterations where every
   seed has a finite value are kept (episode metrics are NaN until an episode ends), so T
@@ -158,7 +163,7 @@ def curves(records: Sequence[dict], metric: str) -> tuple[np.ndarray, np.ndarray
     if metric in r:
       points = by_seed.setdefault(int(r.get("seed", 0)), {})
       if np.isfinite(r[metric]):
-        points[int(r["iteration"])] = (float(r.get(X_KEY, r["iteration"])), float(r[metric]))
+        points[int(r["iteration"])] = (float(_env_steps(r)), float(r[metric]))
   if not by_seed:
     raise KeyError(f"metric {metric!r} not found; available: "
                    f"{sorted({k for r in records for k in r})}")
@@ -191,10 +196,17 @@ def summarize(x: np.ndarray, y: np.ndarray, threshold: float | None,
   return out
 
 
+def _first_crossing(x: np.ndarray, means: np.ndarray, threshold: float) -> np.ndarray:
+  """Env steps where each curve of `means` [..., T] first reaches `threshold`; inf where
+  it never does."""
+  reached = means >= threshold
+  return np.where(reached.any(axis=-1), x[reached.argmax(axis=-1)], np.inf)
+
+
 def steps_to(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
   """Env steps until the seed mean first reaches `threshold`; NaN if it never does."""
-  hit = np.nonzero(y.mean(axis=0) >= threshold)[0] if y.shape[1] else np.array([], int)
-  return float(x[hit[0]]) if hit.size else float("nan")
+  step = float(_first_crossing(x, y.mean(axis=0), threshold)) if y.shape[1] else np.inf
+  return step if np.isfinite(step) else float("nan")
 
 
 def steps_to_interval(x: np.ndarray, y: np.ndarray, threshold: float, resamples: int = 10000,
@@ -208,8 +220,7 @@ def steps_to_interval(x: np.ndarray, y: np.ndarray, threshold: float, resamples:
   picks = rng.integers(0, len(y), (resamples, len(y)))
   counts = (picks[:, :, None] == np.arange(len(y))).sum(axis=1)  # [resamples, seeds]
   means = counts @ y / len(y)  # each resample's mean curve, [resamples, T]
-  reached = means >= threshold
-  steps = np.where(reached.any(axis=1), x[reached.argmax(axis=1)], np.inf)
+  steps = _first_crossing(x, means, threshold)
   low, high = np.percentile(steps, [2.5, 97.5], method="inverted_cdf")  # inf stays inf
   return float(low), float(high)
 
@@ -257,23 +268,23 @@ def thinned_rows(name: str, records: Sequence[dict], metrics: Sequence[str],
     picks = np.unique(np.linspace(0, len(seed_records) - 1, points).round().astype(int))
     for r in (seed_records[i] for i in picks):
       rows.append({"run": name, "seed": seed, "iteration": int(r["iteration"]),
-                   X_KEY: r.get(X_KEY, r["iteration"]),
+                   X_KEY: _env_steps(r),
                    **{m: float(f"{r.get(m, float('nan')):.6g}") for m in metrics}})
   return rows
 
 
 def read_until(runs: dict[str, list[dict]], env_steps: float) -> dict[str, list[dict]]:
   """Every run as if it had stopped at `env_steps`."""
-  return {name: [r for r in records if r.get(X_KEY, r["iteration"]) <= env_steps]
+  return {name: [r for r in records if _env_steps(r) <= env_steps]
           for name, records in runs.items()}
 
 
-def summary_rows(runs: dict[str, list[dict]], paths: dict[str, pathlib.Path | None],
-                 metric: str, threshold: float | None, baseline: str | None,
-                 columns: Sequence[str]) -> list[dict]:
+def summary_rows(runs: dict[str, list[dict]], metric: str, threshold: float | None,
+                 baseline: str | None, columns: Sequence[str],
+                 wall_clock_min: dict[str, float] | None = None) -> list[dict]:
   """One summary row per run: `metric`'s final value over the env steps all runs reached,
-  its AUC and env steps to `threshold`, the wall clock, the comparison with `baseline`'s
-  final value, and the final seed mean of each of `columns`."""
+  its AUC and env steps to `threshold`, the wall clock (where given), the comparison with
+  `baseline`'s final value, and the final seed mean of each of `columns`."""
   main_curves = {name: curves(records, metric) for name, records in runs.items()}
   shared_end = min((float(x[-1]) for x, _ in main_curves.values() if len(x)), default=np.inf)
   baseline_final = None
@@ -282,10 +293,10 @@ def summary_rows(runs: dict[str, list[dict]], paths: dict[str, pathlib.Path | No
   rows = []
   for name, records in runs.items():
     x, y = main_curves[name]
-    seconds = wall_clock_seconds(paths[name]) if paths[name] is not None else None
     row = {"run": name, **summarize(x, y, threshold, until=shared_end),
-           "run_env_steps": float(x[-1]) if len(x) else float("nan"),
-           "wall_clock_min": seconds / 60 if seconds is not None else float("nan")}
+           "run_env_steps": float(x[-1]) if len(x) else float("nan")}
+    if wall_clock_min is not None:
+      row["wall_clock_min"] = wall_clock_min[name]
     if baseline_final is not None:
       diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
       target = float(baseline_final.mean())
@@ -309,22 +320,24 @@ def budget_tables(rows_by_budget: dict[float, list[dict]], metric: str,
   budgets = list(rows_by_budget)
   runs = [row["run"] for row in rows_by_budget[budgets[0]]]
   cell = {(b, row["run"]): row for b in budgets for row in rows_by_budget[b]}
-  head = "| run | " + " | ".join(f"{b:.4g}" for b in budgets) + " |\n|" + "---|" * (
-      len(budgets) + 1) + "\n"
+
+  def table(names: Sequence[str], text: Callable[[dict], str]) -> str:
+    lines = ["| run | " + " | ".join(f"{b:.4g}" for b in budgets) + " |",
+             "|" + "---|" * (len(budgets) + 1)]
+    lines += [f"| {run} | " + " | ".join(text(cell[b, run]) for b in budgets) + " |"
+              for run in names]
+    return "\n".join(lines) + "\n"
+
   reached = ", ".join(f"{rows_by_budget[b][0]['env_steps']:.4g}" for b in budgets)
-  text = (f"`{metric}`, final value (mean +- std over seeds) at each env-step budget; each "
-          f"column compares the runs over the env steps all of them reached: {reached}\n\n"
-          + head + "".join(
-              f"| {run} | " + " | ".join(f"{cell[b, run]['final_mean']:.4g} +- "
-                                         f"{cell[b, run]['final_std']:.3g}" for b in budgets)
-              + " |\n" for run in runs))
+  out = (f"`{metric}`, final value (mean +- std over seeds) at each env-step budget; each "
+         f"column compares the runs over the env steps all of them reached: {reached}\n\n"
+         + table(runs, lambda r: f"{r['final_mean']:.4g} +- {r['final_std']:.3g}"))
   if baseline is not None:
-    text += (f"\nminus `{baseline}`, with the 95% bootstrap interval over seeds\n\n" + head
-             + "".join(f"| {run} | " + " | ".join(
-                 f"{cell[b, run]['vs_baseline']:+.3g} [{cell[b, run]['vs_baseline_low']:+.3g}, "
-                 f"{cell[b, run]['vs_baseline_high']:+.3g}] {cell[b, run]['verdict']}"
-                 for b in budgets) + " |\n" for run in runs if run != baseline))
-  return text
+    out += (f"\nminus `{baseline}`, with the 95% bootstrap interval over seeds\n\n"
+            + table([run for run in runs if run != baseline], lambda r: (
+                f"{r['vs_baseline']:+.3g} [{r['vs_baseline_low']:+.3g}, "
+                f"{r['vs_baseline_high']:+.3g}] {r['verdict']}")))
+  return out
 
 
 def plot_metric(runs: dict[str, list[dict]], metric: str, path: pathlib.Path) -> None:
@@ -386,7 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
   # a budget before a run's first logged iteration would leave that run without records
-  start = max(min((r.get(X_KEY, r["iteration"]) for r in records), default=0.0)
+  start = max(min((_env_steps(r) for r in records), default=0.0)
               for records in runs.values())
   for flag, budget in ([("--until", args.until)] if args.until is not None else []) + [
       ("--budgets", b) for b in args.budgets or ()]:
@@ -421,8 +434,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   kpis = sorted({k for records in runs.values() for r in records for k in r
                  if k.startswith(KPI_PREFIX)})
-  rows = summary_rows(runs, paths, args.metric, args.threshold, args.baseline,
-                      (*args.column, *kpis))
+  seconds = {name: wall_clock_seconds(path) if path is not None else None
+             for name, path in paths.items()}
+  rows = summary_rows(runs, args.metric, args.threshold, args.baseline, (*args.column, *kpis),
+                      {name: s / 60 if s is not None else float("nan")
+                       for name, s in seconds.items()})
   columns = list(dict.fromkeys(k for row in rows for k in row))
   with open(out / "summary.csv", "w", newline="") as f:
     writer = csv.DictWriter(f, fieldnames=columns)
@@ -451,14 +467,13 @@ def main(argv: Sequence[str] | None = None) -> int:
   (out / "summary.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
   print("\n".join(lines))
   if args.budgets:
-    rows_by_budget = {b: summary_rows(read_until(runs, b), paths, args.metric, args.threshold,
+    rows_by_budget = {b: summary_rows(read_until(runs, b), args.metric, args.threshold,
                                       args.baseline, (*args.column, *kpis))
-                      for b in args.budgets}
+                      for b in args.budgets}  # no wall clock: it is the whole run's
     with open(out / "budgets.csv", "w", newline="") as f:
       writer = csv.DictWriter(f, fieldnames=["budget", *columns])
       writer.writeheader()
-      writer.writerows({"budget": b, **row, "wall_clock_min": ""}  # the whole run's: left out
-                       for b, rows in rows_by_budget.items() for row in rows)
+      writer.writerows({"budget": b, **row} for b, rows in rows_by_budget.items() for row in rows)
     tables = budget_tables(rows_by_budget, args.metric, args.baseline)
     (out / "budgets.md").write_text(tables)
     print(tables, end="")
