@@ -168,17 +168,22 @@ def stop_on_sigterm():
 def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
   """(state, iteration) to train from: a fresh state, or with `resume` the latest
   checkpoint's. A checkpoint without env states resumes with every env at a new episode,
-  drawn from the seed and the iteration so that each resume draws other episodes; the
-  restored leaves take the fresh state's placement."""
+  drawn from the seed and the iteration so that each resume draws other episodes, with
+  staggered time-out clocks (`stagger_episodes`); the restored leaves take the fresh
+  state's placement."""
+  from pvp_jax.training import episode_length, stagger_episodes  # noqa: PLC0415
+
   if not resume:
     return trainer.init(), 0
   _, meta = checkpointer.metadata()
   if meta.get("env_state", True):
     state, meta = checkpointer.restore(trainer.init())
   else:
-    fresh = trainer.init(jax.random.fold_in(jax.random.PRNGKey(seed), int(meta["iteration"])))
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), int(meta["iteration"]))
+    fresh = trainer.init(key)
     state, meta = checkpointer.restore(fresh.replace(env_state=None))
-    state = state.replace(env_state=fresh.env_state)
+    state = state.replace(env_state=stagger_episodes(
+        fresh.env_state, jax.random.fold_in(key, 1), episode_length(trainer.wrapped_env)))
   return state, int(meta["iteration"])
 
 

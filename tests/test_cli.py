@@ -11,6 +11,7 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -157,7 +158,8 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
 
 def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   """checkpoint.env_state=False: the checkpoint holds the learner and the iteration only;
-  a resume restores them and resets every env to a new episode."""
+  a resume restores them and resets every env to a new episode, with staggered time-out
+  clocks, and the episodes cut short by those clocks stay out of the episode metrics."""
   config = _tiny(num_iterations=2, **{"checkpoint.env_state": False})
   train.run(config, tmp_path, progress=False)
   checkpointer = Checkpointer(tmp_path)
@@ -173,7 +175,26 @@ def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
                        resumed.learner.params, fresh.learner.params)
   assert any(jax.tree.leaves(moved)), "the checkpoint holds the trained learner"
   assert jax.tree.structure(resumed) == jax.tree.structure(fresh)
-  np.testing.assert_array_equal(np.asarray(resumed.env_state.info["steps"]), 0)
+  clocks = np.asarray(resumed.env_state.info["steps"])
+  assert clocks.min() >= 0 and clocks.max() < 100 and len(set(clocks.tolist())) > 1, clocks
+  assert np.all(np.asarray(resumed.env_state.info["episode_metrics"]["length"]) < 0)
+  # The cut-short first episodes end at a negative length, the next ones at their length.
+  env, env_state = trainer.wrapped_env, resumed.env_state
+  ends = [[] for _ in range(clocks.size)]
+  action = jnp.zeros((clocks.size, env.action_size))
+  step = jax.jit(env.step)
+  for _ in range(200):   # every env's cut-short episode ends, then a whole one
+    env_state = step(env_state, action)
+    lengths = np.asarray(env_state.info["episode_metrics"]["length"])
+    for i in np.flatnonzero(np.asarray(env_state.done)):
+      ends[i].append(float(lengths[i]))
+  assert all(len(e) >= 2 and e[0] < 0 and e[1] > 0 for e in ends), ends
+  traj = {"done": jnp.array([[[1.0, 1.0]]]), "episode_length": jnp.array([[[-3.0, 7.0]]]),
+          "episode_return": jnp.array([[[5.0, 2.0]]]), "reward": jnp.zeros((1, 1, 2)),
+          "env_metrics": {}}
+  metrics = trainer._rollout_metrics(traj)
+  assert int(metrics["episode/count"][0]) == 1 and float(metrics["episode/return"][0]) == 2.0
+  assert float(metrics["episode/length"][0]) == 7.0
   # new episodes, not the fresh run's: the key folds in the iteration
   assert not np.array_equal(np.asarray(resumed.env_state.obs["state"]),
                             np.asarray(fresh.env_state.obs["state"]))

@@ -16,7 +16,8 @@ state (state.py) carries a leading seed axis and is vmapped; the env batch is fl
 models). Data parallel over devices: mesh.py.
 """
 
-from pvp_jax.training.env_wrappers import FinalObsWrapper, physics_impl, wrap_env
+from pvp_jax.training.env_wrappers import (FinalObsWrapper, episode_length, physics_impl,
+                                           stagger_episodes, wrap_env)
 from pvp_jax.training.factory import make_trainer
 from pvp_jax.training.srl_batch import SRL_ROW_ALIGN, shared_input_keys
 from pvp_jax.training.srl_batch import _encoder_inputs  # noqa: F401 (tests build SRL batches)
@@ -24,4 +25,5 @@ from pvp_jax.training.state import LearnerState, TrainState
 from pvp_jax.training.trainer import Trainer
 
 __all__ = ["FinalObsWrapper", "LearnerState", "SRL_ROW_ALIGN", "TrainState", "Trainer",
-           "make_trainer", "physics_impl", "shared_input_keys", "wrap_env"]
+           "episode_length", "make_trainer", "physics_impl", "shared_input_keys",
+           "stagger_episodes", "wrap_env"]

@@ -4,6 +4,7 @@ observation of each episode and automatic resets."""
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 from brax.envs.base import Wrapper
 from brax.envs.wrappers import training as brax_training
 
@@ -44,3 +45,32 @@ def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
         env, lambda sys: randomization_fn(sys, rng))
   wrapped = brax_training.EpisodeWrapper(wrapped, episode_length, action_repeat=1)
   return brax_training.AutoResetWrapper(FinalObsWrapper(wrapped))
+
+
+def episode_length(wrapped_env) -> int:
+  """The time-out of a `wrap_env` env, in env steps."""
+  env = wrapped_env
+  while not isinstance(env, brax_training.EpisodeWrapper):
+    env = env.env
+  return int(env.episode_length)
+
+
+def stagger_episodes(env_state, rng: jax.Array, length: int):
+  """Fresh env states (`wrap_env`'s reset) with each env's time-out clock at a uniform
+  draw in [0, length), for a resume without the env states. With every clock at 0 the
+  envs that do not fall would all time out together, every episode length, so the
+  episode metrics would swing for several episode lengths after the resume; staggered,
+  the time-outs stay spread out as in a run that never stopped.
+
+  The episodes so cut short are not whole episodes, so they are marked as not counted:
+  their length counter starts at -(length + 1), below zero until it is reset at the
+  episode's end, and the rollout leaves episodes that end at a negative length out of
+  its episode metrics."""
+  def stagger(state, key):
+    info, episode = state.info, state.info["episode_metrics"]
+    clocks = jax.random.randint(key, info["steps"].shape, 0, length)
+    uncounted = jnp.full_like(episode["length"], -(length + 1))
+    return state.replace(info={**info, "steps": clocks.astype(info["steps"].dtype),
+                               "episode_metrics": {**episode, "length": uncounted}})
+  shardings = jax.tree.map(lambda x: x.sharding, env_state)
+  return jax.jit(stagger, out_shardings=shardings)(env_state, rng)
