@@ -140,7 +140,8 @@ def default_config() -> ml_collections.ConfigDict:
   c.checkpoint.every = 100      # iterations; a multiple of log.every
   c.checkpoint.keep = 3
   # False: checkpoints hold the learner only (G1, 8192 envs: about 10 MB instead of
-  # 0.7 GB of env states), and a resume starts every env at a new episode
+  # 0.7 GB of env states), and a resume starts every env at a new episode, their
+  # time-out clocks staggered (train.start_state)
   c.checkpoint.env_state = True
   c.smoke = False               # shrink to a seconds-long CPU run (tests, CI, notebooks)
   c.cpu_fallback = True         # without a GPU, reduce envs/iterations (with a notice)
