@@ -47,6 +47,10 @@ def default_config() -> ml_collections.ConfigDict:
   c.env.overrides = ml_collections.ConfigDict()
   # Time-out in env steps for Brax's EpisodeWrapper; -1 takes `env.episode_length`.
   c.env.episode_length = -1
+  # True: a fresh run starts each env's time-out clock at a random step of the episode
+  # (rsl_rl's init_at_random_ep_len, which the authors' training script sets), so that the
+  # time-outs are spread out from the start; False: every env starts at step 0
+  c.env.random_episode_start = False
 
   c.algorithm = "ppo"           # 'ppo' (optionally + SRL) or 'tsd' (teacher-student)
   c.num_envs = 4096             # per seed, over all devices
@@ -140,8 +144,8 @@ def default_config() -> ml_collections.ConfigDict:
   c.checkpoint.every = 100      # iterations; a multiple of log.every
   c.checkpoint.keep = 3
   # False: checkpoints hold the learner only (G1, 8192 envs: about 10 MB instead of
-  # 0.7 GB of env states), and a resume starts every env at a new episode, their
-  # time-out clocks staggered (train.start_state)
+  # 0.7 GB of env states), and a resume starts every env at a new episode, at a random
+  # step of its time-out clock (train.start_state)
   c.checkpoint.env_state = True
   c.smoke = False               # shrink to a seconds-long CPU run (tests, CI, notebooks)
   c.cpu_fallback = True         # without a GPU, reduce envs/iterations (with a notice)
@@ -250,6 +254,7 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   _int(c, "env.episode_length", what="-1 (the env's own) or a positive integer")
   if c.env.episode_length == 0 or c.env.episode_length < -1:
     _fail("env.episode_length", c.env.episode_length, "-1 (the env's own) or an integer >= 1")
+  _bool(c, "env.random_episode_start")
   _choice(c, "algorithm", ALGORITHMS)
   for key in ("num_envs", "num_steps", "num_iterations", "num_seeds"):
     _int(c, key, low=1)

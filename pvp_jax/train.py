@@ -168,22 +168,28 @@ def stop_on_sigterm():
 def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
   """(state, iteration) to train from: a fresh state, or with `resume` the latest
   checkpoint's. A checkpoint without env states resumes with every env at a new episode,
-  drawn from the seed and the iteration so that each resume draws other episodes, with
-  staggered time-out clocks (`stagger_episodes`); the restored leaves take the fresh
-  state's placement."""
+  drawn from the seed and the iteration so that each resume draws other episodes, and
+  with staggered time-out clocks (`stagger_episodes`); a fresh state has them with
+  env.random_episode_start. The restored leaves take the fresh state's placement."""
   from pvp_jax.training import episode_length, stagger_episodes  # noqa: PLC0415
 
+  def staggered(env_state, iteration):
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), iteration), 1)
+    return stagger_episodes(env_state, key, episode_length(trainer.wrapped_env))
+
   if not resume:
-    return trainer.init(), 0
+    state = trainer.init()
+    if trainer.config.env.random_episode_start:
+      state = state.replace(env_state=staggered(state.env_state, 0))
+    return state, 0
   _, meta = checkpointer.metadata()
   if meta.get("env_state", True):
     state, meta = checkpointer.restore(trainer.init())
   else:
-    key = jax.random.fold_in(jax.random.PRNGKey(seed), int(meta["iteration"]))
-    fresh = trainer.init(key)
+    iteration = int(meta["iteration"])
+    fresh = trainer.init(jax.random.fold_in(jax.random.PRNGKey(seed), iteration))
     state, meta = checkpointer.restore(fresh.replace(env_state=None))
-    state = state.replace(env_state=stagger_episodes(
-        fresh.env_state, jax.random.fold_in(key, 1), episode_length(trainer.wrapped_env)))
+    state = state.replace(env_state=staggered(fresh.env_state, iteration))
   return state, int(meta["iteration"])
 
 

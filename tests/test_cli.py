@@ -51,6 +51,8 @@ def test_config_errors_name_key_value_and_allowed():
     train.load_config(POINTMASS, {"log.every": 2, "checkpoint.every": 3})
   with pytest.raises(config_lib.ConfigError, match="'num_envs' got 'many'"):
     train.load_config(POINTMASS, {"num_envs": "many"})
+  with pytest.raises(config_lib.ConfigError, match="'env.random_episode_start' got 1.*bool"):
+    train.load_config(POINTMASS, {"env.random_episode_start": 1})
   with pytest.raises(config_lib.ConfigError, match="unknown config key .env.overrides.bogus."):
     train.load_config(POINTMASS, {"env.overrides.bogus": 1})
   with pytest.raises(config_lib.ConfigError, match="config file .*nothere.py does not exist"):
@@ -159,7 +161,7 @@ def test_run_writes_logs_checkpoints_and_resumes_identically(tmp_path):
 def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   """checkpoint.env_state=False: the checkpoint holds the learner and the iteration only;
   a resume restores them and resets every env to a new episode, with staggered time-out
-  clocks, and the episodes cut short by those clocks stay out of the episode metrics."""
+  clocks."""
   config = _tiny(num_iterations=2, **{"checkpoint.env_state": False})
   train.run(config, tmp_path, progress=False)
   checkpointer = Checkpointer(tmp_path)
@@ -177,24 +179,19 @@ def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   assert jax.tree.structure(resumed) == jax.tree.structure(fresh)
   clocks = np.asarray(resumed.env_state.info["steps"])
   assert clocks.min() >= 0 and clocks.max() < 100 and len(set(clocks.tolist())) > 1, clocks
-  assert np.all(np.asarray(resumed.env_state.info["episode_metrics"]["length"]) < 0)
-  # The cut-short first episodes end at a negative length, the next ones at their length.
-  env, env_state = trainer.wrapped_env, resumed.env_state
-  ends = [[] for _ in range(clocks.size)]
-  action = jnp.zeros((clocks.size, env.action_size))
+  # Each env's first episode ends by step 100 - clock (a time-out, if nothing came first).
+  env, env_state, first_end = trainer.wrapped_env, resumed.env_state, {}
   step = jax.jit(env.step)
-  for _ in range(200):   # every env's cut-short episode ends, then a whole one
-    env_state = step(env_state, action)
-    lengths = np.asarray(env_state.info["episode_metrics"]["length"])
+  for t in range(1, 101):
+    env_state = step(env_state, jnp.zeros((clocks.size, env.action_size)))
     for i in np.flatnonzero(np.asarray(env_state.done)):
-      ends[i].append(float(lengths[i]))
-  assert all(len(e) >= 2 and e[0] < 0 and e[1] > 0 for e in ends), ends
-  traj = {"done": jnp.array([[[1.0, 1.0]]]), "episode_length": jnp.array([[[-3.0, 7.0]]]),
-          "episode_return": jnp.array([[[5.0, 2.0]]]), "reward": jnp.zeros((1, 1, 2)),
-          "env_metrics": {}}
-  metrics = trainer._rollout_metrics(traj)
-  assert int(metrics["episode/count"][0]) == 1 and float(metrics["episode/return"][0]) == 2.0
-  assert float(metrics["episode/length"][0]) == 7.0
+      first_end.setdefault(int(i), t)
+  assert all(first_end.get(i, 101) <= 100 - c for i, c in enumerate(clocks)), first_end
+  # A fresh run starts at staggered clocks with env.random_episode_start only.
+  np.testing.assert_array_equal(np.asarray(fresh.env_state.info["steps"]), 0)
+  staggered = make_trainer(_tiny(**{"env.random_episode_start": True}))
+  state, _ = train.start_state(staggered, None, 0, resume=False)
+  assert len(set(np.asarray(state.env_state.info["steps"]).tolist())) > 1
   # new episodes, not the fresh run's: the key folds in the iteration
   assert not np.array_equal(np.asarray(resumed.env_state.obs["state"]),
                             np.asarray(fresh.env_state.obs["state"]))

@@ -4,7 +4,6 @@ observation of each episode and automatic resets."""
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 from brax.envs.base import Wrapper
 from brax.envs.wrappers import training as brax_training
 
@@ -57,20 +56,14 @@ def episode_length(wrapped_env) -> int:
 
 def stagger_episodes(env_state, rng: jax.Array, length: int):
   """Fresh env states (`wrap_env`'s reset) with each env's time-out clock at a uniform
-  draw in [0, length), for a resume without the env states. With every clock at 0 the
-  envs that do not fall would all time out together, every episode length, so the
-  episode metrics would swing for several episode lengths after the resume; staggered,
-  the time-outs stay spread out as in a run that never stopped.
-
-  The episodes so cut short are not whole episodes, so they are marked as not counted:
-  their length counter starts at -(length + 1), below zero until it is reset at the
-  episode's end, and the rollout leaves episodes that end at a negative length out of
-  its episode metrics."""
+  draw in [0, length), as rsl_rl's `init_at_random_ep_len`. With every clock at 0, the
+  envs that do not fall all time out together, every episode length, and the episode
+  metrics swing with them for several episode lengths; staggered, the time-outs are
+  spread out as in a run that has trained for a while. The episodes so cut short end
+  within one episode length, and are counted as the episodes they are."""
   def stagger(state, key):
-    info, episode = state.info, state.info["episode_metrics"]
-    clocks = jax.random.randint(key, info["steps"].shape, 0, length)
-    uncounted = jnp.full_like(episode["length"], -(length + 1))
-    return state.replace(info={**info, "steps": clocks.astype(info["steps"].dtype),
-                               "episode_metrics": {**episode, "length": uncounted}})
+    steps = state.info["steps"]
+    clocks = jax.random.randint(key, steps.shape, 0, length).astype(steps.dtype)
+    return state.replace(info={**state.info, "steps": clocks})
   shardings = jax.tree.map(lambda x: x.sharding, env_state)
   return jax.jit(stagger, out_shardings=shardings)(env_state, rng)

@@ -75,9 +75,7 @@ class Rollout:
     return learner, env_state, traj, self._seed_view(env_state.obs)
 
   def _rollout_metrics(self, traj) -> dict:
-    # An episode that ends at a negative length began before a resume without env
-    # states and was cut short there (env_wrappers.stagger_episodes): not counted.
-    done = traj["done"] * (traj["episode_length"] >= 0)
+    done = traj["done"]
     count = done.sum(axis=(1, 2))
     mean_at_done = lambda x: jnp.where(  # noqa: E731
         count > 0, (x * done).sum(axis=(1, 2)) / jnp.maximum(count, 1), jnp.nan)
