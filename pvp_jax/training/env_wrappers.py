@@ -59,8 +59,8 @@ def stagger_episodes(env_state, rng: jax.Array, length: int):
   draw in [0, length), as rsl_rl's `init_at_random_ep_len`. With every clock at 0, the
   envs that do not fall all time out together, every episode length, and the episode
   metrics swing with them for several episode lengths; staggered, the time-outs are
-  spread out as in a run that has trained for a while. The episodes so cut short end
-  within one episode length, and are counted as the episodes they are."""
+  spread out as in a run that has trained for a while. The episodes so cut short all
+  end within one episode length; the episode metrics count them as they are."""
   def stagger(state, key):
     steps = state.info["steps"]
     clocks = jax.random.randint(key, steps.shape, 0, length).astype(steps.dtype)
