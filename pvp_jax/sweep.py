@@ -61,8 +61,6 @@ def grid_points(grid: Sequence[str]) -> list[dict[str, Any]]:
           for combo in itertools.product(*[v for _, v in axes])]
 
 
-
-
 def _config_flags(config_path: str, overrides: dict[str, Any]) -> list[str]:
   return [f"--config={config_path}"] + [f"--config.{k}={v}" for k, v in overrides.items()]
 
