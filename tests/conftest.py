@@ -6,6 +6,11 @@ import pathlib
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The suite is bound by XLA's compile time, not by the speed of the programs it runs:
+# LLVM's optimisation level 0 compiles the CPU programs faster and loses less run time
+# than it saves. Subprocesses that set XLA_FLAGS themselves keep their own.
+os.environ["XLA_FLAGS"] = " ".join(
+    (os.environ.get("XLA_FLAGS", ""), "--xla_backend_optimization_level=0")).strip()
 
 import atexit  # noqa: E402
 import shutil  # noqa: E402
