@@ -4,7 +4,9 @@ The state pytree is saved with a JSON manifest of its leaves (path, shape, dtype
 checkpoint from another configuration is refused with a message naming the first leaves
 that differ instead of failing deep inside orbax, and an unreadable checkpoint is
 reported as such. Saving never deletes a good checkpoint before the new one is complete
-(orbax writes to a temporary folder and renames it). In a run of several processes every
+(orbax writes to a temporary folder and renames it). A save returns once the state's
+arrays are copied to host memory, so training goes on (and may donate those arrays) while
+a background thread writes the files. In a run of several processes every
 process saves and restores its own shards (orbax's multi-host checkpointing; the folder
 must be one they share), and a checkpoint resumes with the process count that wrote it.
 """
@@ -69,20 +71,28 @@ class Checkpointer:
     self._manager = ocp.CheckpointManager(
         self.directory,
         options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
-                                             enable_async_checkpointing=False))
+                                             enable_async_checkpointing=True))
 
   def latest_step(self) -> int | None:
+    self.wait()   # every read sees the saves before it
     return self._manager.latest_step()
 
   def save(self, step: int, state: Any, metadata: dict[str, Any] | None = None) -> None:
+    """Starts writing the checkpoint of `step`: returns when `state` is on the host, before
+    the files are written. The next `save`, `wait` or `close` waits for the write and
+    raises its error, if any."""
     meta = {"manifest": leaf_manifest(state), "num_processes": jax.process_count(),
             **(metadata or {})}
     self._manager.save(step, args=ocp.args.Composite(
         state=ocp.args.StandardSave(_payload(state)), meta=ocp.args.JsonSave(meta)), force=True)
+
+  def wait(self) -> None:
+    """Waits until the checkpoint being written is complete on disk."""
     self._manager.wait_until_finished()
 
   def metadata(self, step: int | None = None) -> tuple[int, dict[str, Any]]:
     """(step, the metadata saved with it) for `step` (default: latest), without the state."""
+    self.wait()
     step = self.latest_step() if step is None else step
     if step is None:
       raise CheckpointError(f"no checkpoint found in {self.directory}")

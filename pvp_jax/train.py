@@ -295,6 +295,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
       return last
     if iteration == start:  # no iteration ran (e.g. resumed when done): no policy written yet
       write_policy(workdir, trainer, state)
+    checkpointer.wait()   # DONE only once the final checkpoint is on disk
     if primary:
       (workdir / DONE_FILE).write_text(f"{iteration}\n")
     distributed.barrier("pvp_jax: DONE written")

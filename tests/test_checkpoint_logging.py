@@ -24,10 +24,25 @@ def test_checkpoint_roundtrip_keeps_last_k(tmp_path):
   ck = Checkpointer(tmp_path, max_to_keep=2)
   for step in (1, 2, 3):
     ck.save(step, _state(), {"config": {"a": 1}})
+  ck.wait()   # a save returns before its files are written
   assert sorted(ck._manager.all_steps()) == [2, 3]
   restored, meta = ck.restore(_state())
   np.testing.assert_array_equal(restored["params"]["w"], [0, 1, 2])
   assert meta["config"] == {"a": 1}
+
+
+def test_a_save_keeps_the_state_it_was_given_when_training_donates_it(tmp_path):
+  """The training loop donates the state to its next block while the checkpoint of the
+  last one is still being written."""
+  ck = Checkpointer(tmp_path)
+  state = _state(1 << 16)
+  ck.save(1, state)
+  next_block = jax.jit(lambda t: jax.tree.map(lambda x: x + 1, t), donate_argnums=0)
+  jax.block_until_ready(next_block(state))
+  assert state["params"]["w"].is_deleted()
+  restored, _ = ck.restore(_state(1 << 16))
+  np.testing.assert_array_equal(restored["params"]["w"], np.arange(1 << 16))
+  assert int(restored["iteration"]) == 7
 
 
 def test_checkpoint_errors_are_clear(tmp_path):
@@ -38,6 +53,7 @@ def test_checkpoint_errors_are_clear(tmp_path):
   with pytest.raises(CheckpointError, match=r"\['params'\]\['w'\].*shape \[3\].*\[5\]"):
     ck.restore(_state(5))
   ck.save(2, _state(3))
+  ck.wait()
   for f in glob.glob(str(tmp_path / "checkpoints" / "2" / "**"), recursive=True):
     if os.path.isfile(f) and os.path.getsize(f) > 0:
       with open(f, "r+b") as fh:
