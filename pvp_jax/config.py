@@ -408,6 +408,35 @@ def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
   return key.startswith("tsd.") and config.algorithm != "tsd"
 
 
+# How a run is launched, logged and checkpointed: not what it trains.
+RUN_KEEPING_SECTIONS = ("checkpoint", "log", "distributed")
+
+
+def _flat(tree: dict, prefix: str = "") -> dict[str, Any]:
+  out = {}
+  for key, value in tree.items():
+    if isinstance(value, dict):
+      out.update(_flat(value, f"{prefix}{key}."))
+    else:
+      out[f"{prefix}{key}"] = value
+  return out
+
+
+def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict
+                    ) -> bool:
+  """Whether a run of the config `saved` trained what `config` trains, for at least
+  `config.num_iterations` iterations (nothing in training depends on the iteration
+  count): equal in every key but the RUN_KEEPING_SECTIONS and the keys `is_inert` for
+  `config`. Both as resolved for the same machine (physics.impl 'auto' resolved)."""
+  if saved.num_iterations < config.num_iterations:
+    return False
+  a = _flat(json.loads(saved.to_json_best_effort()))
+  b = _flat(json.loads(config.to_json_best_effort()))
+  return all(a.get(key) == b.get(key) for key in a.keys() | b.keys()
+             if key != "num_iterations" and key.split(".")[0] not in RUN_KEEPING_SECTIONS
+             and not is_inert(config, key))
+
+
 def overrides_name(overrides: dict[str, Any]) -> str:
   """A folder name for a set of config overrides, `key=value__key=value` (a sweep point's
   workdir); "base" for none."""

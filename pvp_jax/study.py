@@ -10,19 +10,23 @@ the whole question later trains only the points still missing.
 
 A question runs through the sweep launcher (`pvp_jax.sweep`), so an interrupted study
 continues where it stopped when the same command is run again, finished points are
-skipped, and `--jobs N` spreads points over N GPUs. `--dry-run` prints the points and
-their iteration counts without training.
+skipped, and `--jobs N` spreads points over N GPUs. A point that another question of the
+same task and --workdir has already trained (the interval question's T = 1 and T = 50
+are points of methods; tsd's PPO and PvP too) is not trained again: its folder links to
+that run. `--dry-run` prints the points and their iteration counts without training.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import os
 import pathlib
 import sys
 from typing import NamedTuple, Sequence
 
 from pvp_jax import sweep, train
-from pvp_jax.config import ConfigError, overrides_name
+from pvp_jax.config import ConfigError, overrides_name, trains_the_same
 
 PROG = "python -m pvp_jax.study"
 EXPERIMENTS = pathlib.Path(__file__).resolve().parent.parent / "experiments"
@@ -92,6 +96,40 @@ def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
   return out
 
 
+def trained_elsewhere(question: str, args: argparse.Namespace, points, configs
+                      ) -> dict[pathlib.Path, pathlib.Path]:
+  """{this question's point folder: the finished run of another question of the task
+  under args.workdir that trains the same} for the points with no folder of their own."""
+  from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
+
+  others = [args.workdir / f"{q}_{args.task}" for q in QUESTIONS if q != question]
+  runs = [run for folder in others if folder.is_dir() for run in sorted(folder.iterdir())
+          if train.is_finished(run) and not run.is_symlink()]
+  found = {}
+  for point, config in zip(points, configs):
+    folder = args.workdir / f"{question}_{args.task}" / overrides_name(point)
+    if folder.exists() or folder.is_symlink() or not runs:
+      continue
+    here = copy.deepcopy(config)   # 'auto' as the saved configs have it: resolved
+    impl = resolved_physics_impl(here)
+    if impl is not None:
+      with here.unlocked():
+        here.env.overrides.physics.impl = impl
+    same = [run for run in runs if trains_the_same(train.saved_config(run), here)]
+    if same:
+      found[folder] = same[0]
+  return found
+
+
+def link_trained_elsewhere(found: dict[pathlib.Path, pathlib.Path]) -> None:
+  """Links each folder to its run (a relative link, so the study folder can move)."""
+  for folder, run in found.items():
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    os.symlink(os.path.relpath(run, folder.parent), folder, target_is_directory=True)
+    print(f"[study] {folder.parent.name}/{folder.name}: the same run as "
+          f"{run.parent.name}/{run.name}, linked", flush=True)
+
+
 def build_parser() -> argparse.ArgumentParser:
   parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -121,13 +159,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     forwarded = sweep_args(args.question, args)
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
-  if not args.dry_run:
-    return sweep.main(forwarded)
   try:
-    points, configs, _, same_runs = sweep.checked_points(
-        sweep.build_parser().parse_args(forwarded), backend="gpu")
+    parsed = sweep.build_parser().parse_args(forwarded)
+    points, configs, _, same_runs = sweep.checked_points(parsed)   # as they run here
+    found = trained_elsewhere(args.question, args, points, configs)
+    if args.dry_run:
+      points, configs, _, same_runs = sweep.checked_points(parsed, backend="gpu")
   except ConfigError as e:
     train.exit_with_usage_error(PROG, e)
+  if not args.dry_run:
+    link_trained_elsewhere(found)
+    return sweep.main(forwarded)
   print(f"{PROG} {args.question} --task {args.task}: {QUESTIONS[args.question].about}")
   print(f"{sweep.PROG} {' '.join(forwarded)}")
   print("on a GPU (a run without one is shrunk: config.cpu_fallback):")
@@ -137,8 +179,14 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{steps / 1e6:.1f}M env steps x {config.num_seeds} seeds")
   for line in same_runs:
     print(f"  {line}")
-  total = sum(c.num_iterations * c.num_envs * c.num_steps * c.num_seeds for c in configs)
-  print(f"{len(points)} points, {total / 1e9:.2f}B env steps in all")
+  for folder, run in found.items():
+    print(f"  {folder.name}: the same run as {run.parent.name}/{run.name}, which has "
+          "finished: linked, not trained")
+  total = sum(c.num_iterations * c.num_envs * c.num_steps * c.num_seeds
+              for point, c in zip(points, configs)
+              if args.workdir / f"{args.question}_{args.task}" / overrides_name(point)
+              not in found)
+  print(f"{len(points)} points, {total / 1e9:.2f}B env steps to train")
   return 0
 
 

@@ -32,6 +32,49 @@ def test_a_question_trains_every_point_to_the_same_budget_and_resumes(tmp_path, 
     assert [r["iteration"] for r in records if r["seed"] == 0] == [0, 1, 2]
 
 
+def test_a_point_another_question_trained_is_linked_not_trained_again(tmp_path, capsys):
+  args = ["--task", "pointmass", "--workdir", str(tmp_path), "--seeds", "2", "--env-steps",
+          "1500", "--compilation_cache", "", "--set", "log.every=1",
+          "--set", "checkpoint.every=1", "--set", "cpu_fallback=False"]
+  assert study.main(["pvp", *args]) == 0          # PPO and PvP (lambda 0.5)
+  capsys.readouterr()
+  assert study.main(["lambda", *args, "--dry-run"]) == 0
+  out = capsys.readouterr().out
+  assert "srl.coef=0.5: the same run as pvp_pointmass/srl.method=pvp" in out
+  assert "srl.coef=0.1: the same run" not in out
+  assert study.main(["lambda", *args]) == 0
+  out = capsys.readouterr().out
+  assert "lambda_pointmass/srl.coef=0.5: the same run as pvp_pointmass/srl.method=pvp" in out
+  assert out.count("finished, skipped") == 1      # the linked point; the others train
+  linked = tmp_path / "lambda_pointmass" / "srl.coef=0.5"
+  assert linked.is_symlink()
+  assert linked.resolve() == (tmp_path / "pvp_pointmass" / "srl.method=pvp").resolve()
+  assert not (tmp_path / "lambda_pointmass" / "srl.coef=0.1").is_symlink()
+  assert read_metrics(linked) == read_metrics(tmp_path / "pvp_pointmass" / "srl.method=pvp")
+  # a finished run shorter than the budget is not the same run
+  args[args.index("--env-steps") + 1] = "2500"
+  capsys.readouterr()
+  assert study.main(["critic", *args, "--dry-run"]) == 0
+  assert "the same run as pvp_pointmass" not in capsys.readouterr().out
+
+
+def test_runs_that_differ_only_in_how_they_are_kept_train_the_same():
+  ppo, pvp = (config.resolve(config.tiny_config(m), "gpu") for m in ("none", "pvp"))
+  other = config.from_json(pvp.to_json_best_effort())
+  other.checkpoint.keep, other.log.every, other.num_iterations = 7, 2, pvp.num_iterations + 5
+  assert config.trains_the_same(other, pvp)
+  other.num_iterations = pvp.num_iterations - 1
+  assert not config.trains_the_same(other, pvp)           # trained less than asked
+  other = config.from_json(pvp.to_json_best_effort())
+  other.srl.coef = 0.1
+  assert not config.trains_the_same(other, pvp)
+  other = config.from_json(ppo.to_json_best_effort())
+  other.srl.coef = 0.1                                    # PPO has no SRL loss
+  assert config.trains_the_same(other, ppo)
+  other.ppo.learning_rate = ppo.ppo.learning_rate * 2
+  assert not config.trains_the_same(other, ppo)
+
+
 def test_bad_study_arguments_fail_in_one_line(tmp_path, capsys):
   with pytest.raises(SystemExit) as e:
     study.main(["nosuchquestion"])

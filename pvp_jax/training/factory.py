@@ -94,21 +94,35 @@ def _num_devices(config: ml_collections.ConfigDict, available: int) -> int:
   return num_devices
 
 
+def resolved_physics_impl(config: ml_collections.ConfigDict,
+                          num_devices: int | None = None) -> str | None:
+  """config's env.overrides.physics.impl as it runs here: 'auto' resolved for the mesh of
+  `num_devices` (default: config.num_devices of this machine's devices), MJX-JAX over
+  several devices, where MuJoCo Warp cannot run. None for an env without the setting."""
+  from envs import physics  # noqa: PLC0415 (keeps pvp_jax importable without envs)
+
+  impl = config.env.overrides.get("physics", {}).get("impl")
+  if impl != "auto":
+    return impl
+  if num_devices is None:
+    num_devices = _num_devices(config, len(jax.devices()))
+  return physics.resolve_impl("auto", jax.default_backend(), physics.warp_installed(),
+                              num_devices)
+
+
 def _make_env(config: ml_collections.ConfigDict, num_devices: int):
-  """The task config.env names, with physics.impl 'auto' resolved for this mesh: MJX-JAX
-  over several devices, where MuJoCo Warp cannot run (said in one line)."""
+  """The task config.env names, with physics.impl 'auto' resolved for this mesh (said in
+  one line where that is MJX-JAX on GPUs)."""
   import envs as env_registry  # noqa: PLC0415 (keeps pvp_jax importable without envs)
-  from envs import physics  # noqa: PLC0415
 
   overrides = config.env.overrides
   overrides = overrides.to_dict() if hasattr(overrides, "to_dict") else dict(overrides)
   if overrides.get("physics", {}).get("impl") == "auto":   # it depends on num_devices too
-    backend = jax.default_backend()
-    impl = physics.resolve_impl("auto", backend, physics.warp_installed(), num_devices)
-    if num_devices > 1 and backend == "gpu" and jax.process_index() == 0:
+    if num_devices > 1 and jax.default_backend() == "gpu" and jax.process_index() == 0:
       print(f"[pvp_jax] physics.impl='auto': MJX-JAX over {num_devices} devices (MuJoCo "
             "Warp runs on one device only)", flush=True)
-    overrides["physics"] = {**overrides["physics"], "impl": impl}
+    overrides["physics"] = {**overrides["physics"],
+                            "impl": resolved_physics_impl(config, num_devices)}
   return env_registry.make(config.env.name, **overrides)
 
 
