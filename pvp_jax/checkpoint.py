@@ -92,8 +92,8 @@ class Checkpointer:
 
   def metadata(self, step: int | None = None) -> tuple[int, dict[str, Any]]:
     """(step, the metadata saved with it) for `step` (default: latest), without the state."""
-    self.wait()
-    step = self.latest_step() if step is None else step
+    self.wait()   # every read sees the saves before it
+    step = self._manager.latest_step() if step is None else step
     if step is None:
       raise CheckpointError(f"no checkpoint found in {self.directory}")
     if step not in self._manager.all_steps():
