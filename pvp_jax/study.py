@@ -96,19 +96,24 @@ def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
   return out
 
 
-def trained_elsewhere(question: str, args: argparse.Namespace, points, configs
-                      ) -> dict[pathlib.Path, pathlib.Path]:
+def trained_elsewhere(question: str, args: argparse.Namespace,
+                      parsed: argparse.Namespace) -> dict[pathlib.Path, pathlib.Path]:
   """{this question's point folder: the finished run of another question of the task
-  under args.workdir that trains the same} for the points with no folder of their own."""
+  under args.workdir that trains the same} for the points with no folder of their own,
+  their configs resolved from `parsed` (the question's sweep arguments) as they would run
+  on this machine."""
   from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
 
   others = [args.workdir / f"{q}_{args.task}" for q in QUESTIONS if q != question]
   runs = [run for folder in others if folder.is_dir() for run in sorted(folder.iterdir())
           if train.is_finished(run) and not run.is_symlink()]
+  if not runs:
+    return {}
+  points, configs, _, _ = sweep.checked_points(parsed)
   found = {}
   for point, config in zip(points, configs):
     folder = args.workdir / f"{question}_{args.task}" / overrides_name(point)
-    if folder.exists() or folder.is_symlink() or not runs:
+    if folder.exists() or folder.is_symlink():
       continue
     here = copy.deepcopy(config)   # 'auto' as the saved configs have it: resolved
     impl = resolved_physics_impl(here)
@@ -161,8 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.exit_with_usage_error(PROG, e)
   try:
     parsed = sweep.build_parser().parse_args(forwarded)
-    points, configs, _, same_runs = sweep.checked_points(parsed)   # as they run here
-    found = trained_elsewhere(args.question, args, points, configs)
+    found = trained_elsewhere(args.question, args, parsed)
     if args.dry_run:
       points, configs, _, same_runs = sweep.checked_points(parsed, backend="gpu")
   except ConfigError as e:
