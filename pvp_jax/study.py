@@ -81,10 +81,15 @@ def question_grid(question: str, only: Sequence[str]) -> list[str]:
   return grid
 
 
+def question_folder(question: str, args: argparse.Namespace) -> pathlib.Path:
+  """The sweep folder of `question` on args.task: WORKDIR/<question>_<task>."""
+  return args.workdir / f"{question}_{args.task}"
+
+
 def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
   q = QUESTIONS[question]
   out = ["--config", str(EXPERIMENTS / TASKS[args.task]),
-         "--workdir", str(args.workdir / f"{question}_{args.task}"),
+         "--workdir", str(question_folder(question, args)),
          "--seeds", str(args.seeds), "--env-steps", str(args.env_steps),
          "--jobs", str(args.jobs)]
   for entry in question_grid(question, args.only):
@@ -104,7 +109,7 @@ def trained_elsewhere(question: str, args: argparse.Namespace,
   on this machine."""
   from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
 
-  others = [args.workdir / f"{q}_{args.task}" for q in QUESTIONS if q != question]
+  others = [question_folder(q, args) for q in QUESTIONS if q != question]
   runs = [run for folder in others if folder.is_dir() for run in sorted(folder.iterdir())
           if train.is_finished(run) and not run.is_symlink()]
   if not runs:
@@ -112,7 +117,7 @@ def trained_elsewhere(question: str, args: argparse.Namespace,
   points, configs, _, _ = sweep.checked_points(parsed)
   found = {}
   for point, config in zip(points, configs):
-    folder = args.workdir / f"{question}_{args.task}" / overrides_name(point)
+    folder = question_folder(question, args) / overrides_name(point)
     if folder.exists() or folder.is_symlink():
       continue
     here = copy.deepcopy(config)   # 'auto' as the saved configs have it: resolved
@@ -188,8 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           "finished: linked, not trained")
   total = sum(c.num_iterations * c.num_envs * c.num_steps * c.num_seeds
               for point, c in zip(points, configs)
-              if args.workdir / f"{args.question}_{args.task}" / overrides_name(point)
-              not in found)
+              if question_folder(args.question, args) / overrides_name(point) not in found)
   print(f"{len(points)} points, {total / 1e9:.2f}B env steps to train")
   return 0
 
