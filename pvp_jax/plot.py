@@ -13,9 +13,9 @@ reached (a run stopped early would otherwise have its final value and AUC taken 
 in training than the others'); the plots show every run whole.
 Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
 (build, compile, training, checkpoints; every part of a stopped and resumed run).
-`curves.csv` keeps the curves themselves small enough to commit: every run's seeds at
-`--points` iterations spread evenly over the run (its last included), with the plotted
-metrics, the `--column` metrics and the KPIs.
+`curves.csv` keeps the curves themselves small enough to commit: every run's seeds as
+`--points` block means over even blocks of iterations (each at its block's last
+iteration), with the plotted metrics, the `--column` metrics and the KPIs.
 
 With `--baseline RUN` each run's final value is compared with the baseline's: the
 difference of the seed means with a 95% percentile bootstrap interval (seeds resampled
@@ -257,19 +257,28 @@ def final_values(x: np.ndarray, y: np.ndarray, until: float = np.inf) -> np.ndar
 def thinned_rows(name: str, records: Sequence[dict], metrics: Sequence[str],
                  points: int) -> list[dict]:
   """Rows (run, seed, iteration, env_steps, metrics to 6 significant digits) of `points`
-  iterations per seed, evenly spread over the seed's logged iterations, the first and
-  last included."""
+  blocks per seed: the seed's logged iterations cut into `points` even blocks, each row the
+  block's mean (NaN where the block has no finite value) at its last iteration and env
+  steps. Means rather than every k-th iteration, so a final value read back from the rows
+  averages the same iterations as one read from the whole run, and a budget's rows hold no
+  iteration past it."""
   by_seed: dict[int, list[dict]] = {}
   for r in records:
     by_seed.setdefault(int(r.get("seed", 0)), []).append(r)
   rows = []
   for seed, seed_records in sorted(by_seed.items()):
     seed_records.sort(key=lambda r: r["iteration"])
-    picks = np.unique(np.linspace(0, len(seed_records) - 1, points).round().astype(int))
-    for r in (seed_records[i] for i in picks):
-      rows.append({"run": name, "seed": seed, "iteration": int(r["iteration"]),
-                   X_KEY: _env_steps(r),
-                   **{m: float(f"{r.get(m, float('nan')):.6g}") for m in metrics}})
+    values = np.array([[r.get(m, np.nan) for m in metrics] for r in seed_records], float)
+    ends = np.unique(np.linspace(0, len(seed_records), points + 1).round().astype(int))
+    for start, end in zip(ends[:-1], ends[1:]):
+      block, last = values[start:end], seed_records[end - 1]
+      finite = np.isfinite(block)
+      means = np.where(finite.any(axis=0),
+                       np.where(finite, block, 0).sum(axis=0) / np.maximum(finite.sum(axis=0), 1),
+                       np.nan)
+      rows.append({"run": name, "seed": seed, "iteration": int(last["iteration"]),
+                   X_KEY: _env_steps(last),
+                   **{m: float(f"{v:.6g}") for m, v in zip(metrics, means)}})
   return rows
 
 
@@ -381,7 +390,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       help="also give this metric's final value in the summary (e.g. "
                       "env/reward/action_smoothness); KPIs are always given")
   parser.add_argument("--points", type=int, default=200,
-                      help="iterations per seed kept in curves.csv (default 200)")
+                      help="blocks of iterations per seed in curves.csv, each row a block mean "
+                      "(default 200)")
   parser.add_argument("--until", type=float, default=None, metavar="N",
                       help="read every run as if it had stopped at N env steps (e.g. to "
                       "compare at a budget, or before a resume that reset the envs)")
@@ -415,8 +425,8 @@ def main(argv: Sequence[str] | None = None) -> int:
       _usage_error(f"{flag} {metric!r} is not in the metrics of the runs {lacking}; "
                    f"allowed: one of {sorted(shared)}")
   if args.points < 2:
-    _usage_error(f"--points {args.points}: allowed: an integer >= 2 (the first and the last "
-                 "iteration at least)")
+    _usage_error(f"--points {args.points}: allowed: an integer >= 2 (two blocks for a "
+                 "curve at least)")
   if args.baseline is not None and args.baseline not in runs:
     _usage_error(f"--baseline {args.baseline!r} is not a run of "
                  f"{', '.join(map(str, args.sources))}; allowed: one of {sorted(runs)}")

@@ -113,15 +113,23 @@ def test_plot_curves_and_summary(tmp_path, capsys):
   assert (tmp_path / "plots" / "env_kpi_lin_vel_error.png").exists()
   rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
   assert rows[0].startswith("run,") and len(rows) == 3
-  # curves.csv: per run and seed, the iterations kept (first and last among them) with
-  # the plotted metrics and KPIs
+  # curves.csv: per run and seed, block means of the iterations (at each block's last
+  # iteration) with the plotted metrics and KPIs; 10 iterations in 4 blocks: 0-1, 2-4,
+  # 5-7, 8-9 (seed 0's return is its iteration)
   assert plot.main([str(tmp_path), "--terms", "--points", "4"]) == 0
   with open(tmp_path / "plots" / "curves.csv") as f:
     kept = list(csv.DictReader(f))
   assert [(r["run"], r["seed"], r["iteration"]) for r in kept[:4]] == [
-      ("a", "0", "0"), ("a", "0", "3"), ("a", "0", "6"), ("a", "0", "9")]
+      ("a", "0", "1"), ("a", "0", "4"), ("a", "0", "7"), ("a", "0", "9")]
+  assert [float(r["episode/return"]) for r in kept[:4]] == [0.5, 3.0, 6.0, 8.5]
   assert len(kept) == 2 * 2 * 4 and kept[3]["env_steps"] == "1000.0"
-  assert float(kept[3]["episode/return"]) == 9.0 and "env/kpi/lin_vel_error" in kept[0]
+  assert "env/kpi/lin_vel_error" in kept[0]
+  # An episode metric that is NaN in some iterations of a block is averaged over the rest;
+  # a block with none stays NaN.
+  rows = plot.thinned_rows("a", nan_first, ["episode/return"], 5)
+  assert [r["episode/return"] for r in rows[:2]] == [1.0, 2.5]
+  rows = plot.thinned_rows("a", nan_first, ["episode/return"], 10)
+  assert np.isnan(rows[0]["episode/return"]) and rows[1]["episode/return"] == 1.0
   with pytest.raises(SystemExit):
     plot.main([str(tmp_path), "--points", "1"])
   # A run stopped at half the steps: every run is summarised over its 500 env steps.
