@@ -21,11 +21,13 @@ With `--baseline RUN` each run's final value is compared with the baseline's: th
 difference of the seed means with a 95% percentile bootstrap interval (seeds resampled
 within each run), and a verdict that calls a run higher or lower only where that interval
 excludes 0. With 3 seeds a run has 10 distinct resamples, so the interval is coarse:
-it decides nothing that the seeds themselves do not separate. The summary also gives the
-env steps each run took to reach the baseline's final value (its seed-mean curve's first
-crossing, with a bootstrap interval over seeds as above). `--budgets N,N` makes the
-same comparison at each budget (`budgets.md`, `budgets.csv`): sample efficiency as the
-final value at fixed env steps.
+it decides nothing that the seeds themselves do not separate. Welch's t-test gives a
+second interval, wider at few seeds, with its verdict (`welch_*`): a difference that both
+intervals exclude 0 from is the firmer finding. The summary also gives the env steps each
+run took to reach the baseline's final value (its seed-mean curve's first crossing, with
+a bootstrap interval over seeds as above). `--budgets N,N` makes the same comparison at
+each budget (`budgets.md`, `budgets.csv`): sample efficiency as the final value at fixed
+env steps.
 """
 
 from __future__ import annotations
@@ -237,6 +239,22 @@ def bootstrap_difference(run: np.ndarray, baseline: np.ndarray, resamples: int =
   return float(run.mean() - baseline.mean()), float(low), float(high)
 
 
+def welch_difference(run: np.ndarray, baseline: np.ndarray) -> tuple[float, float, float]:
+  """(low, high, p) of Welch's t-test of mean(run) - mean(baseline): its 95% interval and
+  two-sided p-value, over the seeds' final values; NaN with fewer than 2 finite seeds a
+  run. With 3 seeds the percentile bootstrap's interval is narrower than the seeds' real
+  spread (a run has 10 distinct resamples); Welch's, with its few degrees of freedom, is
+  wider, so a difference whose both intervals exclude 0 is the firmer finding."""
+  from scipy import stats  # noqa: PLC0415 (only a comparison needs it)
+  run, baseline = np.asarray(run, float), np.asarray(baseline, float)
+  run, baseline = run[np.isfinite(run)], baseline[np.isfinite(baseline)]
+  if min(run.size, baseline.size) < 2:
+    return float("nan"), float("nan"), float("nan")
+  test = stats.ttest_ind(run, baseline, equal_var=False)
+  interval = test.confidence_interval(0.95)
+  return float(interval.low), float(interval.high), float(test.pvalue)
+
+
 def verdict(low: float, high: float) -> str:
   if not (np.isfinite(low) and np.isfinite(high)):
     return "no data"
@@ -307,11 +325,15 @@ def summary_rows(runs: dict[str, list[dict]], metric: str, threshold: float | No
     if wall_clock_min is not None:
       row["wall_clock_min"] = wall_clock_min[name]
     if baseline_final is not None:
-      diff, low, high = bootstrap_difference(final_values(x, y, shared_end), baseline_final)
+      final = final_values(x, y, shared_end)
+      diff, low, high = bootstrap_difference(final, baseline_final)
+      welch_low, welch_high, welch_p = welch_difference(final, baseline_final)
       target = float(baseline_final.mean())
       steps_low, steps_high = steps_to_interval(x, y, target)
       row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
-                 verdict=verdict(low, high), steps_to_baseline_final=steps_to(x, y, target),
+                 verdict=verdict(low, high), welch_low=welch_low, welch_high=welch_high,
+                 welch_p=welch_p, welch_verdict=verdict(welch_low, welch_high),
+                 steps_to_baseline_final=steps_to(x, y, target),
                  steps_to_baseline_final_low=steps_low, steps_to_baseline_final_high=steps_high)
     for column in columns:
       try:
@@ -325,7 +347,8 @@ def summary_rows(runs: dict[str, list[dict]], metric: str, threshold: float | No
 def budget_tables(rows_by_budget: dict[float, list[dict]], metric: str,
                   baseline: str | None) -> str:
   """Markdown: `metric`'s final mean +- std per run (rows) at each budget (columns), and
-  with a baseline each run's difference from it with the bootstrap interval and verdict."""
+  with a baseline each run's difference from it with the bootstrap interval and verdict,
+  then with Welch's interval and verdict."""
   budgets = list(rows_by_budget)
   runs = [row["run"] for row in rows_by_budget[budgets[0]]]
   cell = {(b, row["run"]): row for b in budgets for row in rows_by_budget[b]}
@@ -345,7 +368,11 @@ def budget_tables(rows_by_budget: dict[float, list[dict]], metric: str,
     out += (f"\nminus `{baseline}`, with the 95% bootstrap interval over seeds\n\n"
             + table([run for run in runs if run != baseline], lambda r: (
                 f"{r['vs_baseline']:+.3g} [{r['vs_baseline_low']:+.3g}, "
-                f"{r['vs_baseline_high']:+.3g}] {r['verdict']}")))
+                f"{r['vs_baseline_high']:+.3g}] {r['verdict']}"))
+            + f"\nminus `{baseline}`, with Welch's t 95% interval\n\n"
+            + table([run for run in runs if run != baseline], lambda r: (
+                f"{r['vs_baseline']:+.3g} [{r['welch_low']:+.3g}, "
+                f"{r['welch_high']:+.3g}] {r['welch_verdict']}")))
   return out
 
 
@@ -468,7 +495,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   header = f"metric: `{args.metric}`"
   if args.baseline is not None:
     header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
-               "95% bootstrap interval over seeds)")
+               "95% bootstrap interval over seeds; welch_*: Welch's t-test, its 95% interval "
+               "and p-value)")
   values_by_key = {key: ", ".join(f"{name}: {value!r}" for name, value in values.items())
                    for key, values in differences.items()}
   if values_by_key:

@@ -160,6 +160,18 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   assert plot.verdict(*plot.bootstrap_difference([1.0, 3.0, 2.0], [2.5, 1.5, 2.0])[1:]) == (
       "within the seed spread")
   assert plot.verdict(*plot.bootstrap_difference([np.nan, np.nan], [1.0, 2.0])[1:]) == "no data"
+  # Welch's t: seeds 1, 2, 3 against 4, 5, 6 differ by -3 with a standard error of
+  # sqrt(2/3) on 4 degrees of freedom (t = 2.776): [-5.267, -0.733]. The bootstrap's
+  # interval of the same seeds is narrower, [-4.333, -1.667].
+  low, high, p = plot.welch_difference([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+  assert (low, high) == pytest.approx((-5.2670, -0.7330), abs=1e-3) and 0.01 < p < 0.05
+  assert plot.bootstrap_difference([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])[1:] == pytest.approx(
+      (-4.333, -1.667), abs=1e-3)
+  assert plot.verdict(*plot.welch_difference([2.0, 2.1, 2.2], [1.0, 1.1, 1.2])[:2]) == "higher"
+  assert plot.verdict(*plot.welch_difference([2.0, 2.6, 1.6], [1.0, 1.1, 1.2])[:2]) == (
+      "within the seed spread")  # the bootstrap would call it higher
+  assert plot.verdict(*plot.bootstrap_difference([2.0, 2.6, 1.6], [1.0, 1.1, 1.2])[1:]) == "higher"
+  assert np.isnan(plot.welch_difference([1.0, np.nan], [1.0, 2.0])).all()  # one finite seed
   # steps to a threshold: seed 1 (slope 3) reaches 9.5 at the 5th point, the mean of both
   # seeds at the 6th, seed 0 (slope 1) never: a resample of seed 0 alone is infinitely late
   x, y = np.arange(1, 11) * 100.0, np.array([np.arange(10) * 1.0, np.arange(10) * 3.0])
@@ -173,6 +185,7 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   with open(tmp_path / "plots" / "summary.csv") as f:
     summary = {row["run"]: row for row in csv.DictReader(f)}
   assert summary["b"]["verdict"] == "higher" and summary["a"]["verdict"] == "within the seed spread"
+  assert summary["b"]["welch_verdict"] == "higher" and float(summary["b"]["welch_p"]) < 0.05
   assert float(summary["b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
   # b's seed mean (2 it + 0.5) first reaches a's final 9.5 at iteration 5: 600 env steps.
   assert float(summary["b"]["steps_to_baseline_final"]) == 600.0
@@ -191,6 +204,7 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   assert float(rows[1000.0, "b"]["vs_baseline"]) == pytest.approx(18.5 - 9.5)
   table = (tmp_path / "plots" / "budgets.md").read_text()
   assert "| b | 4.5 +- 0.5 | 18.5 +- 0.5 |" in table and "| b | +2 [" in table
+  assert "with Welch's t 95% interval" in table
   for bad in ("0", "300,lots"):
     with pytest.raises(SystemExit):
       plot.main([str(tmp_path), "--budgets", bad])
