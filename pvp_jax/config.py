@@ -58,6 +58,7 @@ def default_config() -> ml_collections.ConfigDict:
   c.num_iterations = 30000      # used by the CLI; `Trainer.run` takes its own count
   c.num_seeds = 1               # seeds vmapped in one program
   c.seed = 0
+  c.seed_offset = 0             # the index of this run's first seed among a point's seeds
   c.num_devices = -1            # -1: every device of every process (data parallel over envs)
   c.normalize_observations = False
   c.symmetric_critic = False    # critic sees the proprio state only
@@ -259,6 +260,7 @@ def validate(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   for key in ("num_envs", "num_steps", "num_iterations", "num_seeds"):
     _int(c, key, low=1)
   _int(c, "seed", low=0)
+  _int(c, "seed_offset", low=0)
   _int(c, "num_devices", what="-1 (all devices) or an integer >= 1")
   if c.num_devices == 0 or c.num_devices < -1:
     _fail("num_devices", c.num_devices, "-1 (all devices) or an integer >= 1")

@@ -8,11 +8,12 @@ A SOURCE is a sweep folder holding one folder per grid point (or itself a run fo
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
 earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
 curves (docs/bench/) can be re-plotted and compared with new runs. `SOURCE#RUN,RUN` reads
-only the runs named. The summary compares runs over the env steps that all of them
-reached (a run stopped early would otherwise have its final value and AUC taken earlier
-in training than the others'); the plots show every run whole.
-Each run's `wall_clock_min` is the wall-clock of every train.run call on its folder
-(build, compile, training, checkpoints; every part of a stopped and resumed run).
+only the runs named. Runs of one name in two sources with other seeds are one run: more
+seeds of a point, trained later with `seed_offset`. The summary compares runs over the
+env steps that all of them reached (a run stopped early would otherwise have its final
+value and AUC taken earlier in training than the others'); the plots show every run
+whole. Each run's `wall_clock_min` is the wall-clock of every train.run call on its
+folders (build, compile, training, checkpoints; every part of a stopped and resumed run).
 `curves.csv` keeps the curves themselves small enough to commit: every run's seeds as
 `--points` block means over even blocks of iterations (each at its block's last
 iteration), with the plotted metrics, the `--column` metrics and the KPIs.
@@ -89,13 +90,15 @@ def read_curves_csv(path: pathlib.Path) -> dict[str, list[dict]]:
 
 
 def read_sources(sources: Sequence[str]) -> tuple[dict[str, list[dict]],
-                                                  dict[str, pathlib.Path | None]]:
-  """(records by run name, run folder by run name: None for a run read from a CSV) of
-  every source; a run name that two sources share is an error naming both.
-  `SOURCE#RUN,RUN` reads only those runs of SOURCE: e.g. the baseline of a committed
-  curves.csv whose other run has been trained again."""
+                                                  dict[str, list[pathlib.Path]]]:
+  """(records by run name, run folders by run name: none for a run read from a CSV) of
+  every source. A run name that two sources share is one run where their seeds differ
+  (a run with `seed_offset` trained more seeds of the point: they are merged) and an
+  error naming both where they share a seed. `SOURCE#RUN,RUN` reads only those runs of
+  SOURCE: e.g. the baseline of a committed curves.csv whose other run has been trained
+  again."""
   runs: dict[str, list[dict]] = {}
-  folders: dict[str, pathlib.Path | None] = {}
+  folders: dict[str, list[pathlib.Path]] = {}
   origin: dict[str, str] = {}
   for source in sources:
     path_text, _, selection = source.partition(RUN_SELECTOR)
@@ -114,12 +117,48 @@ def read_sources(sources: Sequence[str]) -> tuple[dict[str, list[dict]],
         raise ValueError(f"{source}: no run {unknown} in {path}; allowed: {sorted(found)}")
       found = {name: found[name] for name in wanted}
     for name, (records, folder) in found.items():
-      if name in runs:
-        raise ValueError(f"run {name!r} is in both {origin[name]} and {source}; allowed: "
-                         f"each run name in one source (SOURCE{RUN_SELECTOR}RUN,RUN reads "
-                         "only the runs named)")
-      runs[name], folders[name], origin[name] = records, folder, source
+      new = [folder] if folder is not None else []
+      if name not in runs:
+        runs[name], folders[name], origin[name] = records, new, source
+        continue
+      shared = _seeds(runs[name]) & _seeds(records)
+      if shared:
+        raise ValueError(f"run {name!r} is in both {origin[name]} and {source}, both with "
+                         f"seeds {sorted(shared)}; allowed: each run name in one source "
+                         f"(SOURCE{RUN_SELECTOR}RUN,RUN reads only the runs named), or "
+                         "other seeds of the same point (a run with seed_offset)")
+      if folders[name] and new:
+        _check_same_point(name, folders[name][0], folder)
+      runs[name], folders[name] = runs[name] + records, folders[name] + new
+      origin[name] += f" and {source}"
   return runs, folders
+
+
+def _seeds(records: Sequence[dict]) -> set[int]:
+  return {int(r.get("seed", 0)) for r in records}
+
+
+# Keys in which runs of more seeds of one point differ from its first run.
+SEED_KEYS = ("num_seeds", "seed_offset")
+
+
+def _check_same_point(name: str, first: pathlib.Path, other: pathlib.Path) -> None:
+  """Runs merged as one (other seeds of a point) must train the same: their config.json
+  may differ in the seed keys and bookkeeping only."""
+  configs = []
+  for folder in (first, other):
+    path = folder / CONFIG_FILE
+    configs.append(dict(_flatten(json.loads(path.read_text()))) if path.exists() else None)
+  if None in configs:
+    return
+  for key in sorted(configs[0].keys() | configs[1].keys()):
+    if key in SEED_KEYS or key.startswith(BOOKKEEPING_PREFIXES):
+      continue
+    a, b = (c.get(key, "(absent)") for c in configs)
+    if a != b:
+      raise ValueError(f"run {name!r}: {first} and {other} hold other seeds of it but "
+                       f"differ in config key {key!r} ({a!r} against {b!r}); allowed: "
+                       f"runs of one point, which differ in {', '.join(SEED_KEYS)} only")
 
 
 def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dict[str, Any]]:
@@ -432,7 +471,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     _usage_error(f"--until {args.until:g}: allowed: a number of env steps > 0")
   try:
     runs, paths = read_sources(args.sources)
-    differences = config_differences(paths)
+    differences = config_differences({name: folders[0] if folders else None
+                                      for name, folders in paths.items()})
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
   # a budget before a run's first logged iteration would leave that run without records
@@ -471,8 +511,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   kpis = sorted({k for records in runs.values() for r in records for k in r
                  if k.startswith(KPI_PREFIX)})
-  seconds = {name: wall_clock_seconds(path) if path is not None else None
-             for name, path in paths.items()}
+  seconds = {name: sum(wall_clock_seconds(f) or 0.0 for f in folders) if folders else None
+             for name, folders in paths.items()}
   rows = summary_rows(runs, args.metric, args.threshold, args.baseline, (*args.column, *kpis),
                       {name: s / 60 if s is not None else float("nan")
                        for name, s in seconds.items()})

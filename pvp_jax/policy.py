@@ -86,8 +86,10 @@ def write_policy(path: str | os.PathLike, trainer, deploy_params: Any,
 
 
 def save_policy(path: str | os.PathLike, trainer, state, seed: int = 0) -> pathlib.Path:
-  """The deterministic policy of seed `seed` of a training state, as one small file."""
-  return write_policy(path, trainer, trainer.deploy_params(state, seed), seed)
+  """The deterministic policy of seed `seed` of a training state, as one small file; it
+  records the seed's index among the point's seeds (seed_offset + seed)."""
+  return write_policy(path, trainer, trainer.deploy_params(state, seed),
+                      int(trainer.config.seed_offset) + seed)
 
 
 def read_policy_file(path: str | os.PathLike) -> dict:

@@ -246,6 +246,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   else:
     logger = DiscardLogger()
   steps_per_iteration = int(config.num_envs) * int(config.num_steps)  # per seed
+  seed_offset = int(config.seed_offset)  # logged seeds are indices among the point's seeds
   total = int(config.num_iterations)
   bar = Progress(total, start, steps_per_iteration * trainer.num_seeds,
                  disable=not (progress and primary))
@@ -283,7 +284,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
           scalars = _seed_scalars(metrics, seed, i)
           scalars["env_steps"] = float((iteration + i + 1) * steps_per_iteration)
           scalars["perf/env_steps_per_s"] = sps
-          logger.log(iteration + i, scalars, seed=seed)
+          logger.log(iteration + i, scalars, seed=seed_offset + seed)
       iteration += n
       stopped = distributed.any_process(stop.is_set())   # every process stops together
       if (iteration % int(config.checkpoint.every) == 0 or iteration == total or stopped):
@@ -313,12 +314,14 @@ def run_config(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
 def write_policy(workdir: pathlib.Path, trainer, state) -> None:
   """policy.msgpack of seed 0 and, with several seeds, policy_seed<k>.msgpack of each
-  other seed (seeds learn at different speeds; each can be evaluated or exported).
+  other seed (seeds learn at different speeds; each can be evaluated or exported); k is
+  the seed's index among the point's seeds (seed_offset + its index in this run).
   Written by process 0: the learner is replicated, so every process holds all of it."""
   if distributed.is_primary():
     state = state.replace(learner=jax.device_get(state.learner))
+    offset = int(trainer.config.seed_offset)
     for seed in range(trainer.num_seeds):
-      save_policy(workdir / policy_file(seed), trainer, state, seed=seed)
+      save_policy(workdir / policy_file(offset + seed), trainer, state, seed=seed)
 
 
 def compilation_cache_folder(path: str | None) -> str | None:

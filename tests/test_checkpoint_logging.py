@@ -65,10 +65,10 @@ def test_checkpoint_errors_are_clear(tmp_path):
   np.testing.assert_array_equal(restored["params"]["w"], [0, 1, 2])
 
 
-def _write_run(path, seeds, slope, iterations=10):
+def _write_run(path, seeds, slope, iterations=10, first_seed=0):
   logger = RunLogger(path)
   for it in range(iterations):
-    for seed in range(seeds):
+    for seed in range(first_seed, first_seed + seeds):
       logger.log(it, {"env_steps": 100.0 * (it + 1), "episode/return": slope * it + seed,
                       "env/kpi/lin_vel_error": 1.0 / (it + 1), "env/reward/alive": 0.1}, seed=seed)
   logger.close()
@@ -228,6 +228,25 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
   with pytest.raises(SystemExit):
     plot.main([str(tmp_path / "old"), str(committed)])
   assert "'a' is in both" in capsys.readouterr().err
+  # Other seeds of a point, trained later (seed_offset) in another folder, are the same
+  # run: seeds 0, 1 of "a" and seed 2 make one run of 3 seeds; the CSV's seeds too.
+  def config(**keys):
+    return json.dumps({"srl": {"method": "pvp"}, "num_seeds": 2, "seed_offset": 0,
+                       "checkpoint": {"keep": 3}, **keys})
+  _write_run(tmp_path / "more" / "a", seeds=1, slope=1.0, first_seed=2)
+  (tmp_path / "old" / "a" / "config.json").write_text(config())
+  (tmp_path / "more" / "a" / "config.json").write_text(
+      config(num_seeds=1, seed_offset=2, checkpoint={"keep": 1}))
+  for first in (str(tmp_path / "old"), str(committed)):
+    assert plot.main([first, str(tmp_path / "more"), "--out", str(tmp_path / "merged")]) == 0
+    with open(tmp_path / "merged" / "summary.csv") as f:
+      (row,) = csv.DictReader(f)
+    assert row["num_seeds"] == "3" and float(row["final_mean"]) == pytest.approx(10.0)
+  (tmp_path / "more" / "a" / "config.json").write_text(
+      config(num_seeds=1, seed_offset=2, srl={"method": "vae"}))
+  with pytest.raises(SystemExit):  # not other seeds of the same point
+    plot.main([str(tmp_path / "old"), str(tmp_path / "more")])
+  assert "differ in config key 'srl.method' ('pvp' against 'vae')" in capsys.readouterr().err
   # SOURCE#RUN reads only the runs named: "a" trained again beside the committed "a" is
   # compared with the committed one under another name; a run name not there is an error
   _write_run(tmp_path / "again" / "a", seeds=2, slope=3.0)

@@ -135,3 +135,23 @@ def test_part_of_a_question_keeps_the_names_of_the_whole_question(capsys):
   assert e.value.code == 2
   assert "'srl.coef' is not an axis of 'methods'; allowed: srl.method, srl.interval" in (
       capsys.readouterr().err)
+
+
+def test_more_seeds_of_a_point_later_are_read_as_one_run(tmp_path, capsys):
+  # 2 seeds, then a third in another workdir (seed_offset=2): plot reads each point's
+  # three seeds as one run, and the later run wrote seed 2's policy under its index.
+  from pvp_jax import plot  # noqa: PLC0415
+  args = ["pvp", "--task", "pointmass", "--env-steps", "1500", "--compilation_cache", "",
+          "--set", "log.every=1", "--set", "checkpoint.every=1", "--set", "cpu_fallback=False"]
+  assert study.main([*args, "--workdir", str(tmp_path / "a"), "--seeds", "2"]) == 0
+  assert study.main([*args, "--workdir", str(tmp_path / "b"), "--seeds", "1",
+                     "--set", "seed_offset=2"]) == 0
+  later = tmp_path / "b" / "pvp_pointmass" / "srl.method=pvp"
+  assert {r["seed"] for r in read_metrics(later)} == {2}
+  assert (later / "policy_seed2.msgpack").exists() and not (later / "policy.msgpack").exists()
+  capsys.readouterr()
+  assert plot.main([str(tmp_path / "a" / "pvp_pointmass"), str(tmp_path / "b" / "pvp_pointmass"),
+                    "--out", str(tmp_path / "plots")]) == 0
+  rows = (tmp_path / "plots" / "summary.csv").read_text().splitlines()
+  header = rows[0].split(",")
+  assert [r.split(",")[header.index("num_seeds")] for r in rows[1:]] == ["3", "3"]

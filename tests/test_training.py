@@ -174,6 +174,26 @@ def test_ppo_and_pvp_learn_pointmass_with_two_seeds():
     assert not np.allclose(returns[0], returns[1], equal_nan=True)
 
 
+def test_a_run_of_later_seeds_trains_what_a_larger_run_trains_for_them():
+  """seed_offset=2 with one seed trains seed 2 of a three-seed run: its env draws, its
+  initial parameters and its updates (so a point can be given more seeds later)."""
+  cfg = tiny_config("pvp", num_envs=4, num_steps=4, num_seeds=3)
+  # bf16 rounds a batch of 3 seeds' matmuls otherwise than one seed's: equal draws, then
+  # updates that agree to bf16's precision only; float32 shows the rest is the same
+  cfg.network.compute_dtype = "float32"
+  _, three = make_trainer(cfg).run(make_trainer(cfg).init(), 2)
+  cfg.num_seeds, cfg.seed_offset = 1, 2
+  trainer = make_trainer(cfg)
+  state, one = trainer.run(trainer.init(), 2)
+  for key in ("episode/return", "ppo/policy_loss", "srl/loss", "env/kpi/vel_error"):
+    np.testing.assert_allclose(one[key][0], three[key][2], rtol=1e-5, atol=1e-6,
+                               err_msg=key)
+  assert not np.allclose(three["ppo/policy_loss"][1], three["ppo/policy_loss"][2])
+  # domain randomisation: env i draws the same model in any batch that holds it
+  from pvp_jax.training.env_wrappers import randomization_keys
+  np.testing.assert_array_equal(randomization_keys(0, 8, 4), randomization_keys(0, 0, 12)[8:])
+
+
 DATA_PARALLEL_SCRIPT = textwrap.dedent("""
     import dataclasses, os, re, sys, tempfile
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
@@ -276,6 +296,7 @@ def test_two_devices_match_one_device(method):
     ("network.compute_dtype", "float16", r"'network.compute_dtype' got 'float16'.*bfloat16"),
     ("rollout_unroll", 0, r"'rollout_unroll' got 0"),
     ("network.matmul_align", 0, r"'network.matmul_align' got 0.*>= 1"),
+    ("seed_offset", -1, r"'seed_offset' got -1.*>= 0"),
 ])
 def test_validate_names_key_value_and_allowed(key, value, pattern):
   cfg = default_config()

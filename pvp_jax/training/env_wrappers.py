@@ -29,17 +29,26 @@ def physics_impl(env) -> str | None:
   return getattr(getattr(getattr(env, "config", None), "physics", None), "impl", None)
 
 
-def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0):
+def randomization_keys(seed: int, first_env: int, num_envs: int) -> jax.Array:
+  """The domain-randomisation keys of envs first_env .. first_env + num_envs - 1: env i
+  gets the same key whatever the batch it is in (a run of later seeds, `seed_offset`,
+  randomises its envs as a larger run's later seeds do)."""
+  keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), first_env + num_envs)
+  return keys[first_env:]
+
+
+def wrap_env(env, episode_length: int, num_envs_total: int, seed: int = 0, first_env: int = 0):
   """env -> (DomainRandomization)Vmap -> Episode(time-out) -> FinalObs -> AutoReset.
   With domain randomisation every one of the num_seeds * num_envs envs gets its own
-  model (so seeds see different slices)."""
+  model (so seeds see different slices); `first_env` is the index of the batch's first
+  env among all seeds' (seed_offset * num_envs)."""
   if hasattr(env, "for_batch"):
     env = env.for_batch(num_envs_total)
   randomization_fn = getattr(env, "randomization_fn", None)
   if randomization_fn is None:
     wrapped = brax_training.VmapWrapper(env)
   else:
-    rng = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), 1), num_envs_total)
+    rng = randomization_keys(seed, first_env, num_envs_total)
     wrapped = brax_training.DomainRandomizationVmapWrapper(
         env, lambda sys: randomization_fn(sys, rng))
   wrapped = brax_training.EpisodeWrapper(wrapped, episode_length, action_repeat=1)

@@ -72,7 +72,8 @@ def make_trainer(config: ml_collections.ConfigDict, env=None) -> Trainer:
   return Trainer(config=config, env=env,
                  wrapped_env=wrap_env(env, episode_length,
                                       int(config.num_seeds) * int(config.num_envs),
-                                      int(config.seed)),
+                                      int(config.seed),
+                                      int(config.seed_offset) * int(config.num_envs)),
                  net=net, method=method, mesh=mesh, proprio_dim=proprio_dim,
                  privileged_dim=privileged_dim, pvp_indices=pvp_indices,
                  student_net=student_net, shuffle_blocks=shuffle_blocks)

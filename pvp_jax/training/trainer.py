@@ -137,7 +137,10 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
     return self._run_cache["init"](rng)
 
   def _init_state(self, rng) -> TrainState:
-    seed_keys = jax.random.split(rng, self.num_seeds)
+    # Seed k of the split is the same key for every split size, so a run with
+    # seed_offset=3 and num_seeds=2 trains what seeds 3 and 4 of a 5-seed run train.
+    offset = int(self.config.seed_offset)
+    seed_keys = jax.random.split(rng, offset + self.num_seeds)[offset:]
     return TrainState(learner=jax.vmap(self._init_learner)(seed_keys),
                       env_state=self._reset_envs(seed_keys), iteration=jnp.zeros((), jnp.int32))
 
