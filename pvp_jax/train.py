@@ -175,7 +175,8 @@ def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
 
   def staggered(env_state, iteration):
     key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), iteration), 1)
-    return stagger_episodes(env_state, key, episode_length(trainer.wrapped_env))
+    first_env = int(trainer.config.seed_offset) * int(trainer.config.num_envs)
+    return stagger_episodes(env_state, key, episode_length(trainer.wrapped_env), first_env)
 
   if not resume:
     state = trainer.init()

@@ -192,6 +192,13 @@ def test_checkpoints_without_env_states_resume_at_new_episodes(tmp_path):
   staggered = make_trainer(_tiny(**{"env.random_episode_start": True}))
   state, _ = train.start_state(staggered, None, 0, resume=False)
   assert len(set(np.asarray(state.env_state.info["steps"]).tolist())) > 1
+  # seed 1 of a 2-seed run and a run of seed 1 alone (seed_offset) draw the same clocks
+  both = make_trainer(_tiny(num_seeds=2, **{"env.random_episode_start": True}))
+  later = make_trainer(_tiny(seed_offset=1, **{"env.random_episode_start": True}))
+  clocks_both, clocks_later = (
+      np.asarray(train.start_state(t, None, 0, resume=False)[0].env_state.info["steps"])
+      for t in (both, later))
+  np.testing.assert_array_equal(clocks_both[len(clocks_later):], clocks_later)
   # new episodes, not the fresh run's: the key folds in the iteration
   assert not np.array_equal(np.asarray(resumed.env_state.obs["state"]),
                             np.asarray(fresh.env_state.obs["state"]))

@@ -63,16 +63,19 @@ def episode_length(wrapped_env) -> int:
   return int(env.episode_length)
 
 
-def stagger_episodes(env_state, rng: jax.Array, length: int):
+def stagger_episodes(env_state, rng: jax.Array, length: int, first_env: int = 0):
   """Fresh env states (`wrap_env`'s reset) with each env's time-out clock at a uniform
   draw in [0, length), as rsl_rl's `init_at_random_ep_len`. With every clock at 0, the
   envs that do not fall all time out together, every episode length, and the episode
   metrics swing with them for several episode lengths; staggered, the time-outs are
   spread out as in a run that has trained for a while. The episodes so cut short all
-  end within one episode length; the episode metrics count them as they are."""
+  end within one episode length; the episode metrics count them as they are. Env i's
+  clock is drawn from its own key (`first_env` as in `randomization_keys`), so a run of
+  later seeds staggers its envs as a larger run does."""
   def stagger(state, key):
     steps = state.info["steps"]
-    clocks = jax.random.randint(key, steps.shape, 0, length).astype(steps.dtype)
+    keys = jax.random.split(key, first_env + steps.shape[0])[first_env:]
+    clocks = jax.vmap(lambda k: jax.random.randint(k, (), 0, length))(keys).astype(steps.dtype)
     return state.replace(info={**state.info, "steps": clocks})
   shardings = jax.tree.map(lambda x: x.sharding, env_state)
   return jax.jit(stagger, out_shardings=shardings)(env_state, rng)
