@@ -330,9 +330,8 @@ def thinned_rows(name: str, records: Sequence[dict], metrics: Sequence[str],
     for start, end in zip(ends[:-1], ends[1:]):
       block, last = values[start:end], seed_records[end - 1]
       finite = np.isfinite(block)
-      means = np.where(finite.any(axis=0),
-                       np.where(finite, block, 0).sum(axis=0) / np.maximum(finite.sum(axis=0), 1),
-                       np.nan)
+      with np.errstate(invalid="ignore"):  # 0 / 0: NaN where the block has no finite value
+        means = np.where(finite, block, 0.0).sum(axis=0) / finite.sum(axis=0)
       rows.append({"run": name, "seed": seed, "iteration": int(last["iteration"]),
                    X_KEY: _env_steps(last),
                    **{m: float(f"{v:.6g}") for m, v in zip(metrics, means)}})
