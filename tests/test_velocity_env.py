@@ -398,6 +398,25 @@ def test_command_resampled_when_the_timer_runs_out(oli):
       "velocity_commands")], new)
 
 
+def test_a_new_episode_keeps_or_resamples_the_restored_command(oli):
+  # An episode's first step (time 0, after a reset or an auto-reset): the command is the
+  # restored observation's; with command.resample_at_reset its timer runs out at that
+  # step, so a new command follows.
+  first = oli.states[0]
+  assert np.all(np.asarray(oli.env._is_first_step(first.pipeline_state)))
+  pl = oli.env.obs_layout["privileged_state"]
+  shown = np.asarray(first.obs["privileged_state"])[:, pl.slice("velocity_commands")]
+  resample_steps = int(round(10.0 / 0.01))
+  for resample_at_reset, steps_left in ((False, resample_steps), (True, 1)):
+    env = envs.make(OLI, command=dict(resample_at_reset=resample_at_reset))
+    info = jax.vmap(env._restart_info_if_first)(dict(first.info), first.obs,
+                                                first.pipeline_state)
+    np.testing.assert_allclose(np.asarray(info["command"]), shown, rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(info["command_steps_left"]), steps_left)
+  with pytest.raises(TypeError, match="command.resample_at_reset' got 1"):
+    envs.make(OLI, command=dict(resample_at_reset=1))
+
+
 # ------------------------------------------------------------------ episodes
 
 def test_truncation_by_episode_wrapper_is_not_termination(oli):

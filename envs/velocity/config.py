@@ -51,8 +51,11 @@ def check_observations(cfg: ml_collections.ConfigDict) -> None:
 # --------------------------------------------------------------------------- command
 
 def command_config() -> dict:
+  # resample_at_reset: Brax's AutoResetWrapper restores each env's first reset, command
+  # included; True draws a new command from an episode's second step (as Isaac Lab
+  # resamples at every reset), False keeps the restored one for resample_time
   return dict(resample_time=10.0, lin_vel_x=(-0.5, 1.0), lin_vel_y=(-0.3, 0.3),
-              ang_vel_yaw=(-1.0, 1.0), standing_fraction=0.1)
+              ang_vel_yaw=(-1.0, 1.0), standing_fraction=0.1, resample_at_reset=False)
 
 
 def check_command(cfg: ml_collections.ConfigDict) -> None:

@@ -15,7 +15,9 @@ Conventions (documented decisions):
   `gait.offset` later.
 - At an episode's first step (AutoResetWrapper restores pipeline_state and obs only) the
   env restarts its own info (last actions, command timer, gait phase) and takes the
-  command from the restored observation, i.e. the command the policy saw at reset.
+  command from the restored observation, i.e. the command the policy saw at reset. With
+  `command.resample_at_reset` a new command follows from the episode's second step;
+  without it the restored one lasts `command.resample_time`.
 - Terrain curriculum (`terrain.curriculum`, on for the rough task): info keeps each
   env's level and type across episodes (AutoResetWrapper leaves info alone), and the
   first step of an episode moves the restored spawn state onto the tile of the level
@@ -192,6 +194,8 @@ class VelocityEnv(HumanoidEnv):
     cmd = (obs["privileged_state"][self._layouts["privileged_state"].slice("velocity_commands")]
            / self._cfg.obs_scales.velocity_commands)
     restarted = self._episode_info(info["rng"], cmd)
+    if self._cfg.command.resample_at_reset:  # the timer runs out at this first step
+      restarted["command_steps_left"] = jp.ones((), jp.int32)
     for k, v in restarted.items():
       info[k] = jp.where(first, v, info[k])
     return info
