@@ -181,10 +181,11 @@ def test_a_run_of_later_seeds_trains_what_a_larger_run_trains_for_them():
   # bf16 rounds a batch of 3 seeds' matmuls otherwise than one seed's: equal draws, then
   # updates that agree to bf16's precision only; float32 shows the rest is the same
   cfg.network.compute_dtype = "float32"
-  _, three = make_trainer(cfg).run(make_trainer(cfg).init(), 2)
+  trainer = make_trainer(cfg)
+  _, three = trainer.run(trainer.init(), 2)
   cfg.num_seeds, cfg.seed_offset = 1, 2
   trainer = make_trainer(cfg)
-  state, one = trainer.run(trainer.init(), 2)
+  _, one = trainer.run(trainer.init(), 2)
   for key in ("episode/return", "ppo/policy_loss", "srl/loss", "env/kpi/vel_error"):
     np.testing.assert_allclose(one[key][0], three[key][2], rtol=1e-5, atol=1e-6,
                                err_msg=key)
