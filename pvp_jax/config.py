@@ -414,11 +414,12 @@ def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
 RUN_KEEPING_SECTIONS = ("checkpoint", "log", "distributed")
 
 
-def _flat(tree: dict, prefix: str = "") -> dict[str, Any]:
+def flat_dict(tree: dict, prefix: str = "") -> dict[str, Any]:
+  """A nested dict (a config's JSON) as {dotted key: value}."""
   out = {}
   for key, value in tree.items():
     if isinstance(value, dict):
-      out.update(_flat(value, f"{prefix}{key}."))
+      out.update(flat_dict(value, f"{prefix}{key}."))
     else:
       out[f"{prefix}{key}"] = value
   return out
@@ -432,8 +433,8 @@ def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.Con
   `config`. Both as resolved for the same machine (physics.impl 'auto' resolved)."""
   if saved.num_iterations < config.num_iterations:
     return False
-  a = _flat(json.loads(saved.to_json_best_effort()))
-  b = _flat(json.loads(config.to_json_best_effort()))
+  a = flat_dict(json.loads(saved.to_json_best_effort()))
+  b = flat_dict(json.loads(config.to_json_best_effort()))
   return all(a.get(key) == b.get(key) for key in a.keys() | b.keys()
              if key != "num_iterations" and key.split(".")[0] not in RUN_KEEPING_SECTIONS
              and not is_inert(config, key))

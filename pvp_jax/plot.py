@@ -42,7 +42,7 @@ from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
-from pvp_jax.config import overridden_keys
+from pvp_jax.config import flat_dict, overridden_keys
 from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
 
 X_KEY = "env_steps"
@@ -148,7 +148,7 @@ def _check_same_point(name: str, first: pathlib.Path, other: pathlib.Path) -> No
   configs = []
   for folder in (first, other):
     path = folder / CONFIG_FILE
-    configs.append(dict(_flatten(json.loads(path.read_text()))) if path.exists() else None)
+    configs.append(flat_dict(json.loads(path.read_text())) if path.exists() else None)
   if None in configs:
     return
   for key in sorted(configs[0].keys() | configs[1].keys()):
@@ -172,7 +172,7 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
     path = folder / CONFIG_FILE if folder is not None else None
     if path is not None and path.exists():
       try:
-        flat[name] = dict(_flatten(json.loads(path.read_text())))
+        flat[name] = flat_dict(json.loads(path.read_text()))
       except (json.JSONDecodeError, AttributeError) as e:
         raise ValueError(f"{path}: not a config written by pvp_jax.train ({e})") from None
   named = set().union(*(overridden_keys(name) for name in flat))
@@ -182,12 +182,6 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
           and len({json.dumps(config.get(k, "(absent)")) for config in flat.values()}) > 1}
 
 
-def _flatten(tree: dict, prefix: str = ""):
-  for key, value in tree.items():
-    if isinstance(value, dict):
-      yield from _flatten(value, f"{prefix}{key}.")
-    else:
-      yield f"{prefix}{key}", value
 
 
 def _env_steps(record: dict) -> float:
