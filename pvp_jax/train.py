@@ -264,13 +264,14 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
 
   stopped = False
   with contextlib.ExitStack() as cleanup:
-    if primary:   # last out: after the final checkpoint is written
+    # Out last: a repeated SIGTERM while the checkpoint is still being written only sets it.
+    stop = cleanup.enter_context(stop_on_sigterm())
+    if primary:   # after the final checkpoint is written
       cleanup.callback(lambda: append_wall_clock(workdir, started, time.monotonic() - clock,
                                                  start, iteration))
     cleanup.callback(checkpointer.close)
     cleanup.callback(logger.close)
     cleanup.callback(bar.close)
-    stop = cleanup.enter_context(stop_on_sigterm())
     cleanup.enter_context(distributed.failures_as_peer_failure())
     while iteration < total and not stopped:
       n = min(chunk, total - iteration)
@@ -395,8 +396,11 @@ def _start_processes(config: ml_collections.ConfigDict) -> None:
 
 
 def _exit_if_stopped(workdir: str | pathlib.Path) -> None:
-  """A run SIGTERM stopped early exits non-zero, so a scheduler does not take it as done."""
+  """A run SIGTERM stopped early exits non-zero, so a scheduler does not take it as done.
+  Its checkpoint is on disk, so a later SIGTERM of the same job is ignored rather than
+  turning the exit status into a kill by signal."""
   if not is_finished(workdir):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     sys.exit(STOPPED_EXIT_CODE)
 
 

@@ -303,7 +303,7 @@ def test_sigterm_stops_the_cli_with_a_checkpoint_and_resume_continues(tmp_path):
          f"--workdir={workdir}", "--no_progress", "--config.num_iterations=100000",
          "--config.log.every=1", "--config.checkpoint.every=100000",
          "--config.num_envs=8", "--config.num_steps=8", "--compilation_cache="]
-  stdout, _ = _sigterm_once_logged(cmd, [workdir / "metrics.jsonl"], lines=2, signals=2)
+  stdout, _ = _sigterm_once_logged(cmd, [workdir / "metrics.jsonl"], lines=2, signals=3)
   checkpointer = Checkpointer(workdir)
   step, meta = checkpointer.metadata()
   checkpointer.close()
