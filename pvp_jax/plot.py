@@ -23,12 +23,14 @@ difference of the seed means with a 95% percentile bootstrap interval (seeds res
 within each run), and a verdict that calls a run higher or lower only where that interval
 excludes 0. With 3 seeds a run has 10 distinct resamples, so the interval is coarse:
 it decides nothing that the seeds themselves do not separate. Welch's t-test gives a
-second interval, wider at few seeds, with its verdict (`welch_*`): a difference that both
-intervals exclude 0 from is the firmer finding. The summary also gives the env steps each
-run took to reach the baseline's final value (its seed-mean curve's first crossing, with
-a bootstrap interval over seeds as above). `--budgets N,N` makes the same comparison at
-each budget (`budgets.md`, `budgets.csv`): sample efficiency as the final value at fixed
-env steps.
+second interval, wider at few seeds, with its verdict and p-value (`welch_*`): a
+difference that both intervals exclude 0 from is the firmer finding. `welch_q` is that
+p-value adjusted (Benjamini-Hochberg) over the call's comparisons (with `--budgets`, over
+every budget's), since among many comparisons some p < 0.05 come by chance. The summary
+also gives the env steps each run took to reach the baseline's final value (its
+seed-mean curve's first crossing, with a bootstrap interval over seeds as above).
+`--budgets N,N` makes the same comparison at each budget (`budgets.md`, `budgets.csv`):
+sample efficiency as the final value at fixed env steps.
 """
 
 from __future__ import annotations
@@ -288,6 +290,20 @@ def welch_difference(run: np.ndarray, baseline: np.ndarray) -> tuple[float, floa
   return float(interval.low), float(interval.high), float(test.pvalue)
 
 
+def add_welch_q(rows: Sequence[dict], baseline: str) -> None:
+  """Sets each row's `welch_q`: its Welch p-value adjusted (Benjamini-Hochberg) over the
+  comparisons of `rows` with the baseline, the baseline's own row left out (NaN there and
+  where p is NaN). A page of many comparisons expects some p < 0.05 by chance; q < 0.05
+  bounds the expected share of such false findings among those called at 5%."""
+  from scipy import stats  # noqa: PLC0415 (only a comparison needs it)
+  tested = [r for r in rows if r["run"] != baseline and np.isfinite(r["welch_p"])]
+  q = stats.false_discovery_control([r["welch_p"] for r in tested]) if tested else []
+  for row in rows:
+    row["welch_q"] = float("nan")
+  for row, value in zip(tested, q):
+    row["welch_q"] = float(value)
+
+
 def verdict(low: float, high: float) -> str:
   if not (np.isfinite(low) and np.isfinite(high)):
     return "no data"
@@ -373,6 +389,8 @@ def summary_rows(runs: dict[str, list[dict]], metric: str, threshold: float | No
       except KeyError:
         row[column] = float("nan")
     rows.append(row)
+  if baseline is not None:
+    add_welch_q(rows, baseline)
   return rows
 
 
@@ -401,10 +419,12 @@ def budget_tables(rows_by_budget: dict[float, list[dict]], metric: str,
             + table([run for run in runs if run != baseline], lambda r: (
                 f"{r['vs_baseline']:+.3g} [{r['vs_baseline_low']:+.3g}, "
                 f"{r['vs_baseline_high']:+.3g}] {r['verdict']}"))
-            + f"\nminus `{baseline}`, with Welch's t 95% interval\n\n"
+            + f"\nminus `{baseline}`, with Welch's t 95% interval, its p-value and q, the "
+            "p-value adjusted (Benjamini-Hochberg) over this table's comparisons\n\n"
             + table([run for run in runs if run != baseline], lambda r: (
                 f"{r['vs_baseline']:+.3g} [{r['welch_low']:+.3g}, "
-                f"{r['welch_high']:+.3g}] {r['welch_verdict']}")))
+                f"{r['welch_high']:+.3g}] {r['welch_verdict']} (p {r['welch_p']:.2g}, "
+                f"q {r['welch_q']:.2g})")))
   return out
 
 
@@ -529,7 +549,8 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.baseline is not None:
     header += (f"; baseline: `{args.baseline}` (vs_baseline: difference of final seed means, "
                "95% bootstrap interval over seeds; welch_*: Welch's t-test, its 95% interval "
-               "and p-value)")
+               "and p-value; welch_q: the p-value adjusted (Benjamini-Hochberg) over the "
+               "runs' comparisons)")
   values_by_key = {key: ", ".join(f"{name}: {value!r}" for name, value in values.items())
                    for key, values in differences.items()}
   if values_by_key:
@@ -541,6 +562,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows_by_budget = {b: summary_rows(read_until(runs, b), args.metric, args.threshold,
                                       args.baseline, (*args.column, *kpis))
                       for b in args.budgets}  # no wall clock: it is the whole run's
+    if args.baseline is not None:  # q over the whole table: every budget's comparisons
+      add_welch_q([row for rows in rows_by_budget.values() for row in rows], args.baseline)
     with open(out / "budgets.csv", "w", newline="") as f:
       writer = csv.DictWriter(f, fieldnames=["budget", *columns])
       writer.writeheader()

@@ -172,6 +172,15 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
       "within the seed spread")  # the bootstrap would call it higher
   assert plot.verdict(*plot.bootstrap_difference([2.0, 2.6, 1.6], [1.0, 1.1, 1.2])[1:]) == "higher"
   assert np.isnan(plot.welch_difference([1.0, np.nan], [1.0, 2.0])).all()  # one finite seed
+  # Benjamini-Hochberg over the 4 comparisons, by hand: p sorted 0.01, 0.03, 0.04, 0.2
+  # times 4 / rank is 0.04, 0.06, 0.0533, 0.2, then the running minimum from the largest.
+  # The baseline's row and a NaN p are not comparisons.
+  rows = [{"run": r, "welch_p": p} for r, p in [("base", 1.0), ("a", 0.01), ("b", 0.04),
+                                                 ("c", 0.03), ("d", 0.2), ("e", np.nan)]]
+  plot.add_welch_q(rows, "base")
+  q = [row["welch_q"] for row in rows]
+  assert np.isnan(q[0]) and np.isnan(q[-1])
+  assert q[1:5] == pytest.approx([0.04, 0.16 / 3, 0.16 / 3, 0.2])
   # steps to a threshold: seed 1 (slope 3) reaches 9.5 at the 5th point, the mean of both
   # seeds at the 6th, seed 0 (slope 1) never: a resample of seed 0 alone is infinitely late
   x, y = np.arange(1, 11) * 100.0, np.array([np.arange(10) * 1.0, np.arange(10) * 3.0])
@@ -205,6 +214,12 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
   table = (tmp_path / "plots" / "budgets.md").read_text()
   assert "| b | 4.5 +- 0.5 | 18.5 +- 0.5 |" in table and "| b | +2 [" in table
   assert "with Welch's t 95% interval" in table
+  # q over the table's 2 comparisons (b at each budget): each at most twice its p
+  for budget in (300.0, 1000.0):
+    b = rows[budget, "b"]
+    assert float(b["welch_p"]) <= float(b["welch_q"]) <= 2 * float(b["welch_p"])
+    assert f"(p {float(b['welch_p']):.2g}, q {float(b['welch_q']):.2g})" in table
+  assert rows[300.0, "a"]["welch_q"] == "nan"
   for bad in ("0", "300,lots"):
     with pytest.raises(SystemExit):
       plot.main([str(tmp_path), "--budgets", bad])
