@@ -26,7 +26,9 @@ it decides nothing that the seeds themselves do not separate. Welch's t-test giv
 second interval, wider at few seeds, with its verdict and p-value (`welch_*`): a
 difference that both intervals exclude 0 from is the firmer finding. `welch_q` is that
 p-value adjusted (Benjamini-Hochberg) over the call's comparisons (with `--budgets`, over
-every budget's), since among many comparisons some p < 0.05 come by chance. The summary
+every budget's), since among many comparisons some p < 0.05 come by chance.
+`seeds_for_power` plans more seeds: the seeds a run at which a t-test would find the
+observed difference 4 times in 5, were it and the seeds' spread the true ones. The summary
 also gives the env steps each run took to reach the baseline's final value (its
 seed-mean curve's first crossing, with a bootstrap interval over seeds as above).
 `--budgets N,N` makes the same comparison at each budget (`budgets.md`, `budgets.csv`):
@@ -290,6 +292,30 @@ def welch_difference(run: np.ndarray, baseline: np.ndarray) -> tuple[float, floa
   return float(interval.low), float(interval.high), float(test.pvalue)
 
 
+def seeds_for_power(run: np.ndarray, baseline: np.ndarray, power: float = 0.8,
+                    alpha: float = 0.05, most: int = 100) -> float:
+  """Seeds a run at which a two-sided two-sample t-test at `alpha` detects the observed
+  difference of the seed means with probability `power`, were the observed difference
+  and the seeds' pooled spread (std, ddof 1) the true ones: a planning number for more
+  seeds (`seed_offset`), not a test. inf beyond `most`; NaN with fewer than 2 finite
+  seeds a run or no spread."""
+  from scipy import stats  # noqa: PLC0415 (only a comparison needs it)
+  run, baseline = np.asarray(run, float), np.asarray(baseline, float)
+  run, baseline = run[np.isfinite(run)], baseline[np.isfinite(baseline)]
+  if min(run.size, baseline.size) < 2:
+    return float("nan")
+  spread = np.sqrt((run.var(ddof=1) + baseline.var(ddof=1)) / 2)
+  if not spread > 0:
+    return float("nan")
+  effect = abs(run.mean() - baseline.mean()) / spread
+  for n in range(2, most + 1):
+    df, shift = 2 * n - 2, effect * np.sqrt(n / 2)
+    t = stats.t.ppf(1 - alpha / 2, df)
+    if stats.nct.sf(t, df, shift) + stats.nct.cdf(-t, df, shift) >= power:
+      return float(n)
+  return float("inf")
+
+
 def add_welch_q(rows: Sequence[dict], baseline: str) -> None:
   """Sets each row's `welch_q`: its Welch p-value adjusted (Benjamini-Hochberg) over the
   comparisons of `rows` with the baseline, the baseline's own row left out (NaN there and
@@ -381,6 +407,7 @@ def summary_rows(runs: dict[str, list[dict]], metric: str, threshold: float | No
       row.update(vs_baseline=diff, vs_baseline_low=low, vs_baseline_high=high,
                  verdict=verdict(low, high), welch_low=welch_low, welch_high=welch_high,
                  welch_p=welch_p, welch_verdict=verdict(welch_low, welch_high),
+                 seeds_for_power=seeds_for_power(final, baseline_final),
                  steps_to_baseline_final=steps_to(x, y, target),
                  steps_to_baseline_final_low=steps_low, steps_to_baseline_final_high=steps_high)
     for column in columns:

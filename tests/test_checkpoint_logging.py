@@ -172,6 +172,12 @@ def test_plot_compares_runs_with_a_baseline_over_seeds(tmp_path, capsys):
       "within the seed spread")  # the bootstrap would call it higher
   assert plot.verdict(*plot.bootstrap_difference([2.0, 2.6, 1.6], [1.0, 1.1, 1.2])[1:]) == "higher"
   assert np.isnan(plot.welch_difference([1.0, np.nan], [1.0, 2.0])).all()  # one finite seed
+  # Seeds for 80% power at 5%: Cohen's tables give 17, 26 and 64 a group for effect sizes
+  # 1, 0.8 and 0.5 (seeds -1, 0, 1 have std 1, ddof 1); no difference is never found.
+  seeds = np.array([-1.0, 0.0, 1.0])
+  assert [plot.seeds_for_power(seeds + d, seeds) for d in (1.0, 0.8, 0.5)] == [17, 26, 64]
+  assert plot.seeds_for_power(seeds, seeds) == np.inf
+  assert np.isnan(plot.seeds_for_power([1.0, 1.0], [1.0, 1.0]))  # no spread
   # Benjamini-Hochberg over the 4 comparisons, by hand: p sorted 0.01, 0.03, 0.04, 0.2
   # times 4 / rank is 0.04, 0.06, 0.0533, 0.2, then the running minimum from the largest.
   # The baseline's row and a NaN p are not comparisons.
