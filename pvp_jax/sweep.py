@@ -24,6 +24,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any, Sequence
 
@@ -105,6 +106,42 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
   return kept, configs, overrides, same_runs
 
 
+def _compiles_ahead(args: argparse.Namespace) -> bool:
+  """Whether the next point compiles while one trains: with --jobs 1 and the cache on,
+  on a GPU for --compile-ahead auto (there the GPU idles while a point compiles; on a
+  CPU the compile would take the cores the training uses)."""
+  if args.compile_ahead == "off" or train.compilation_cache_folder(args.compilation_cache) is None:
+    return False
+  if args.compile_ahead == "on":
+    return True
+  import jax  # noqa: PLC0415
+  return jax.default_backend() == "gpu"
+
+
+def _start_compile(args: argparse.Namespace, point_overrides: dict[str, Any],
+                   name: str) -> tuple[subprocess.Popen, str, Any]:
+  """`pvp_jax.train --compile_only` of a point in a subprocess that takes no GPU memory
+  up front; (process, point name, its output file)."""
+  output = tempfile.TemporaryFile(mode="w+")
+  cache = train.compilation_cache_folder(args.compilation_cache)
+  cmd = [sys.executable, "-m", "pvp_jax.train", "--compile_only",
+         f"--compilation_cache={cache}", *_config_flags(args.config, point_overrides)]
+  env = {**os.environ, "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+  proc = subprocess.Popen(cmd, env=env, stdout=output, stderr=subprocess.STDOUT)
+  print(f"[sweep] {name}: compiling ahead, in the background", flush=True)
+  return proc, name, output
+
+
+def _wait_for_compile(proc: subprocess.Popen, name: str, output) -> None:
+  """Waits for a point's compile; a failed one only costs the point its own compile."""
+  if proc.wait() != 0:
+    output.seek(0)
+    tail = output.read()[-2000:]
+    print(f"[sweep] {name}: compiling ahead failed (exit {proc.returncode}); the point "
+          f"compiles itself. Its output ended:\n{tail}", flush=True)
+  output.close()
+
+
 def _report_done(workdir: pathlib.Path) -> None:
   """A finished point's wall clock: build, compile and training of every start of it."""
   seconds = logger.wall_clock_seconds(workdir) or 0.0
@@ -131,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="JAX's persistent compilation cache, shared by the points; empty "
                       "turns it off (default: $JAX_COMPILATION_CACHE_DIR, else "
                       f"{train.DEFAULT_COMPILATION_CACHE})")
+  parser.add_argument("--compile-ahead", choices=("auto", "on", "off"), default="auto",
+                      help="with --jobs 1, compile the next point into the compilation "
+                      "cache in a subprocess while a point trains (auto: on a GPU)")
   return parser
 
 
@@ -156,9 +196,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
   if args.jobs == 1:
     train.use_compilation_cache(args.compilation_cache)
-    for _, config, workdir in todo:
+    ahead = _compiles_ahead(args)
+    compiling = None
+    for i, (_, config, workdir) in enumerate(todo):
+      if compiling is not None:
+        _wait_for_compile(*compiling)
+        compiling = None
+      following = todo[i + 1] if ahead and i + 1 < len(todo) else None
+      if following is not None and not train.has_checkpoint(following[2]):
+        compiling = _start_compile(args, following[0], following[2].name)
       print(f"[sweep] {workdir.name}")
-      train.run(config, workdir, resume=train.has_checkpoint(workdir))
+      try:
+        train.run(config, workdir, resume=train.has_checkpoint(workdir))
+      finally:
+        if compiling is not None and not train.is_finished(workdir):
+          compiling[0].kill()  # the sweep stops here: its next point will not start
+          compiling[0].wait()
       if not train.is_finished(workdir):  # SIGTERM stopped the point: the sweep stops too
         print("[sweep] stopped by SIGTERM; the same command continues the sweep", flush=True)
         return train.STOPPED_EXIT_CODE

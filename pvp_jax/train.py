@@ -305,6 +305,17 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   return last
 
 
+def compile_run(config: ml_collections.ConfigDict) -> None:
+  """Compiles the programs a fresh run of `config` (already resolved) starts with, its
+  init and a `log.every` block, into JAX's persistent compilation cache, training
+  nothing: a later run of the same config loads them instead of compiling. The sweep
+  launcher compiles its next point so while a point trains."""
+  from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
+
+  trainer = make_trainer(config)
+  trainer.compile(min(int(config.log.every), int(config.num_iterations)), donate=True)
+
+
 def run_config(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   """The config as config.json keeps it: distributed.process_id, which differs between
   the processes of one run, unset (a resume takes it from the launch or the scheduler)."""
@@ -366,6 +377,9 @@ def _train(flags_) -> None:
   """The run the parsed flags ask for; ends with STOPPED_EXIT_CODE if SIGTERM stopped it."""
   config = flags_.config
   use_compilation_cache(flags_.compilation_cache)
+  if flags_.compile_only:
+    _compile_only(config, flags_)
+    return
   if flags_.resume:
     workdir = pathlib.Path(flags_.resume)
     if config is None:
@@ -386,6 +400,21 @@ def _train(flags_) -> None:
                                  f"it with --resume {workdir} or choose another --workdir")
   run(config, workdir, progress=not flags_.no_progress)
   _exit_if_stopped(workdir)
+
+
+def _compile_only(config: ml_collections.ConfigDict | None, flags_) -> None:
+  """--compile_only: a fresh run's programs into the compilation cache, for this one
+  process."""
+  if config is None or flags_.resume:
+    raise config_lib.ConfigError("--compile_only compiles a fresh run's programs; allowed: "
+                                 "--config (with overrides), not --resume")
+  if compilation_cache_folder(flags_.compilation_cache) is None:
+    raise config_lib.ConfigError("--compile_only fills the compilation cache, which "
+                                 "--compilation_cache='' turns off; allowed: a folder")
+  if distributed.wanted(config.distributed):
+    raise config_lib.ConfigError("--compile_only compiles for one process; allowed: a "
+                                 "config without 'distributed.*' settings or a scheduler's")
+  compile_run(config_lib.resolve(config))
 
 
 def _start_processes(config: ml_collections.ConfigDict) -> None:
@@ -423,6 +452,8 @@ def _define_flags(argv: Sequence[str]):
   flags.DEFINE_string("workdir", None, "run folder (default runs/<task>_<method>_<time>)")
   flags.DEFINE_string("resume", None, "continue the run in this folder from its last checkpoint")
   flags.DEFINE_bool("no_progress", False, "no progress bar")
+  flags.DEFINE_bool("compile_only", False, "compile the run's programs into the compilation "
+                    "cache and exit, training nothing (with --config, not --resume)")
   flags.DEFINE_string("compilation_cache", None,
                       "folder of JAX's persistent compilation cache; empty turns it off "
                       f"(default: $JAX_COMPILATION_CACHE_DIR, else {DEFAULT_COMPILATION_CACHE})")

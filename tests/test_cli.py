@@ -271,6 +271,8 @@ def test_cli_help_succeeds_and_usage_errors_exit_2(tmp_path):
       ([f"--resume={tmp_path}", "--config.seed=1"], f"--resume {tmp_path}: no config.json"),
       ([f"--resume={run}", "--config.ppo.gama=1"], "unknown config key 'ppo.gama'"),
       ([], "--config is required"),
+      ([f"--resume={run}", "--compile_only"], "--compile_only compiles a fresh run's"),
+      ([f"--config={POINTMASS}", "--compile_only"], "--compile_only fills the compilation"),
   ]:
     bad = subprocess.run(cli + args, capture_output=True, text=True, timeout=600)
     assert bad.returncode == 2, bad.stderr[-3000:]
@@ -408,6 +410,25 @@ def test_sweep_jobs_run_points_in_subprocesses(tmp_path, capsys):
     assert train.is_finished(tmp_path / "sweep" / point)
     assert len(read_metrics(tmp_path / "sweep" / point)) == 2
   assert any(cache.iterdir()), "the points' processes did not use --compilation_cache"
+
+
+def test_sweep_compiles_the_next_point_while_one_trains(tmp_path):
+  """--compile-ahead on: point 2's programs are compiled by a `train --compile_only`
+  subprocess during point 1, and point 2 loads them: the cache then holds one training
+  program per point (a point that missed would have written its own, a third)."""
+  cache = tmp_path / "cache"
+  cmd = [sys.executable, "-m", "pvp_jax.sweep", "--config", POINTMASS, "--workdir",
+         str(tmp_path / "sweep"), "--compilation_cache", str(cache), "--compile-ahead", "on",
+         "--grid", "srl.coef=0.1,0.5", "--set", "srl.method=pvp", "--set", "num_iterations=2"]
+  cmd += [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
+  env = {**os.environ, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}  # every program
+  out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+  assert out.returncode == 0, out.stderr[-3000:]
+  assert "srl.coef=0.5: compiling ahead, in the background" in out.stdout, out.stdout[-3000:]
+  assert "compiling ahead failed" not in out.stdout, out.stdout[-3000:]
+  for point in ("srl.coef=0.1", "srl.coef=0.5"):
+    assert train.is_finished(tmp_path / "sweep" / point)
+  assert len(list(cache.glob("jit__run-*"))) == 2, sorted(p.name for p in cache.iterdir())
 
 
 def test_sigterm_to_a_jobs_sweep_launcher_stops_its_points(tmp_path):

@@ -129,12 +129,15 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
       rng = jax.random.PRNGKey(int(self.config.seed))
     if not isinstance(rng, jax.core.Tracer):   # traced by jax.eval_shape (policy files)
       rng = np.asarray(rng)
+    return self._init_program(rng)(rng)
+
+  def _init_program(self, rng):
     if "init" not in self._run_cache:
       shardings = self._state_shardings(jax.eval_shape(self._init_state, rng))
       self._run_cache["init"] = jax.jit(self._init_state,
                                         in_shardings=mesh_lib.replicated(self.mesh),
                                         out_shardings=shardings)
-    return self._run_cache["init"](rng)
+    return self._run_cache["init"]
 
   def _init_state(self, rng) -> TrainState:
     # Seed k of the split is the same key for every split size, so a run with
@@ -200,6 +203,9 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
         clip_fraction, grad_norm, lr, action_std}, srl/{loss, active, <method aux>},
         learner/nonfinite_skips, iteration; with algorithm 'tsd' also
         tsd/{distill_loss, phase}."""
+    return self._run_program(state, num_iterations, donate)(state)
+
+  def _run_program(self, state, num_iterations: int, donate: bool):
     num_iterations = int(num_iterations)
     if num_iterations < 1:
       raise ValueError(f"Trainer.run: num_iterations got {num_iterations}; allowed: >= 1")
@@ -211,7 +217,20 @@ class Trainer(Rollout, PPOUpdate, SRLBatch, Distill):
           in_shardings=(shardings,),
           out_shardings=(shardings, mesh_lib.replicated(self.mesh)),  # metrics on every process
           donate_argnums=(0,) if donate else ())
-    return self._run_cache[key](state)
+    return self._run_cache[key]
+
+  def compile(self, num_iterations: int, donate: bool = False) -> None:
+    """Compiles `init` and a `run` of `num_iterations` from shapes alone: no env is
+    reset and nothing trains. With JAX's persistent compilation cache on, a later
+    process that runs the same config loads both instead of compiling them (the sweep
+    launcher compiles its next point this way while a point trains)."""
+    rng = jax.ShapeDtypeStruct((2,), jnp.uint32)  # jax.random.PRNGKey's
+    init = self._init_program(rng).lower(rng)
+    init.compile()
+    # The state's shapes from the lowered init, not from another trace of it: a program's
+    # text (and so its cache key) depends on what this process traced before it.
+    state = init.out_info
+    self._run_program(state, num_iterations, donate).lower(state).compile()
 
   def _run(self, state, num_iterations):
     state, metrics = jax.lax.scan(lambda s, _: self.train_step(s), state, None,
