@@ -107,9 +107,10 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
 
 
 def _compiles_ahead(args: argparse.Namespace) -> bool:
-  """Whether the next point compiles while one trains: with --jobs 1 and the cache on,
-  on a GPU for --compile-ahead auto (there the GPU idles while a point compiles; on a
-  CPU the compile would take the cores the training uses)."""
+  """Whether the next point compiles while one trains (from the end of the point's own
+  compile, so the two never compile, or build Warp's kernels, at once): with --jobs 1 and
+  the cache on, on a GPU for --compile-ahead auto (there the GPU idles while a point
+  compiles; on a CPU the compile would take the cores the training uses)."""
   if args.compile_ahead == "off" or train.compilation_cache_folder(args.compilation_cache) is None:
     return False
   if args.compile_ahead == "on":
@@ -197,21 +198,23 @@ def main(argv: Sequence[str] | None = None) -> int:
   if args.jobs == 1:
     train.use_compilation_cache(args.compilation_cache)
     ahead = _compiles_ahead(args)
-    compiling = None
+    compiling = []  # the next point's compile, started once this point has compiled
     for i, (_, config, workdir) in enumerate(todo):
-      if compiling is not None:
-        _wait_for_compile(*compiling)
-        compiling = None
+      if compiling:
+        _wait_for_compile(*compiling.pop())
       following = todo[i + 1] if ahead and i + 1 < len(todo) else None
+      start_next = None
       if following is not None and not train.has_checkpoint(following[2]):
-        compiling = _start_compile(args, following[0], following[2].name)
+        def start_next(following=following):
+          compiling.append(_start_compile(args, following[0], following[2].name))
       print(f"[sweep] {workdir.name}")
       try:
-        train.run(config, workdir, resume=train.has_checkpoint(workdir))
+        train.run(config, workdir, resume=train.has_checkpoint(workdir),
+                  after_first_block=start_next)
       finally:
-        if compiling is not None and not train.is_finished(workdir):
-          compiling[0].kill()  # the sweep stops here: its next point will not start
-          compiling[0].wait()
+        if compiling and not train.is_finished(workdir):
+          compiling[0][0].kill()  # the sweep stops here: its next point will not start
+          compiling[0][0].wait()
       if not train.is_finished(workdir):  # SIGTERM stopped the point: the sweep stops too
         print("[sweep] stopped by SIGTERM; the same command continues the sweep", flush=True)
         return train.STOPPED_EXIT_CODE

@@ -29,7 +29,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, NoReturn, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 import jax
 import ml_collections
@@ -212,12 +212,15 @@ def with_resolved_physics(config: ml_collections.ConfigDict,
 
 
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
-        resume: bool = False, progress: bool = True) -> dict[str, Any]:
+        resume: bool = False, progress: bool = True,
+        after_first_block: Callable[[], None] | None = None) -> dict[str, Any]:
   """Trains `config` (already resolved) in `workdir`; returns the last iteration's
   seed-mean scalars (its SRL metrics only where it applied the term). With `resume`,
   continues from the latest checkpoint. SIGTERM stops it after the current `log.every`
-  block, with a checkpoint and without the DONE file. In a run of several processes
-  every process calls it with the same config and workdir (a shared folder)."""
+  block, with a checkpoint and without the DONE file. `after_first_block` is called once
+  the first block has run, i.e. compiled (the sweep then compiles its next point). In a
+  run of several processes every process calls it with the same config and workdir (a
+  shared folder)."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
   primary = distributed.is_primary()
@@ -288,6 +291,9 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
           scalars["perf/env_steps_per_s"] = sps
           logger.log(iteration + i, scalars, seed=seed_offset + seed)
       iteration += n
+      if after_first_block is not None:
+        after_first_block()
+        after_first_block = None
       stopped = distributed.any_process(stop.is_set())   # every process stops together
       if (iteration % int(config.checkpoint.every) == 0 or iteration == total or stopped):
         save_checkpoint()
