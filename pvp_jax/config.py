@@ -425,19 +425,26 @@ def flat_dict(tree: dict, prefix: str = "") -> dict[str, Any]:
   return out
 
 
-def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict
-                    ) -> bool:
-  """Whether a run of the config `saved` trained what `config` trains, for at least
-  `config.num_iterations` iterations (nothing in training depends on the iteration
-  count): equal in every key but the RUN_KEEPING_SECTIONS and the keys `is_inert` for
-  `config`. Both as resolved for the same machine (physics.impl 'auto' resolved)."""
-  if saved.num_iterations < config.num_iterations:
-    return False
+def run_differences(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict
+                    ) -> dict[str, tuple[Any, Any]]:
+  """{key: (saved's value, config's)} for each key in which a run of the config `saved`
+  trains otherwise than `config`: every key but num_iterations (nothing in training
+  depends on the iteration count), the RUN_KEEPING_SECTIONS, the keys `is_inert` for
+  `config`, and the keys `saved` lacks (added since that run, which then trained their
+  defaults). Both as resolved for the same machine (physics.impl 'auto' resolved)."""
   a = flat_dict(json.loads(saved.to_json_best_effort()))
   b = flat_dict(json.loads(config.to_json_best_effort()))
-  return all(a.get(key) == b.get(key) for key in a.keys() | b.keys()
-             if key != "num_iterations" and key.split(".")[0] not in RUN_KEEPING_SECTIONS
-             and not is_inert(config, key))
+  return {key: (a[key], b.get(key)) for key in sorted(a)
+          if key != "num_iterations" and key.split(".")[0] not in RUN_KEEPING_SECTIONS
+          and not is_inert(config, key) and a[key] != b.get(key)}
+
+
+def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict
+                    ) -> bool:
+  """Whether a run of the config `saved` trained what `config` trains (`run_differences`),
+  for at least `config.num_iterations` iterations."""
+  return (saved.num_iterations >= config.num_iterations
+          and not run_differences(saved, config))
 
 
 def overrides_name(overrides: dict[str, Any]) -> str:

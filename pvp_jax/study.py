@@ -19,7 +19,6 @@ that run. `--dry-run` prints the points and their iteration counts without train
 from __future__ import annotations
 
 import argparse
-import copy
 import os
 import pathlib
 import sys
@@ -107,8 +106,6 @@ def trained_elsewhere(question: str, args: argparse.Namespace,
   under args.workdir that trains the same} for the points with no folder of their own,
   their configs resolved from `parsed` (the question's sweep arguments) as they would run
   on this machine."""
-  from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
-
   others = [question_folder(q, args) for q in QUESTIONS if q != question]
   runs = [run for folder in others if folder.is_dir() for run in sorted(folder.iterdir())
           if train.is_finished(run) and not run.is_symlink()]
@@ -120,11 +117,7 @@ def trained_elsewhere(question: str, args: argparse.Namespace,
     folder = question_folder(question, args) / overrides_name(point)
     if folder.exists() or folder.is_symlink():
       continue
-    here = copy.deepcopy(config)   # 'auto' as the saved configs have it: resolved
-    impl = resolved_physics_impl(here)
-    if impl is not None:
-      with here.unlocked():
-        here.env.overrides.physics.impl = impl
+    here = sweep.as_saved(config)
     same = [run for run in runs if trains_the_same(train.saved_config(run), here)]
     if same:
       found[folder] = same[0]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import copy
 import itertools
 import math
 import os
@@ -27,6 +28,8 @@ import sys
 import tempfile
 import time
 from typing import Any, Sequence
+
+import ml_collections
 
 from pvp_jax import config as config_lib
 from pvp_jax import logger, train
@@ -104,6 +107,35 @@ def checked_points(args: argparse.Namespace, backend: str | None = None):
     configs.append(config)
     overrides.append(point_overrides)
   return kept, configs, overrides, same_runs
+
+
+def as_saved(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+  """`config` as a run of it on this machine saves it in config.json: physics.impl
+  'auto' resolved."""
+  from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
+
+  config = copy.deepcopy(config)
+  impl = resolved_physics_impl(config)
+  if impl is not None:
+    with config.unlocked():
+      config.env.overrides.physics.impl = impl
+  return config
+
+
+def check_continues(workdir: pathlib.Path, config: ml_collections.ConfigDict) -> None:
+  """A point's folder that holds a run (finished or stopped) continues only that run: a
+  point whose config now trains otherwise (another --set, more or other seeds) fails,
+  naming the key, instead of being skipped as finished or resumed from a checkpoint of
+  another run."""
+  differences = config_lib.run_differences(train.saved_config(workdir), as_saved(config))
+  if not differences:
+    return
+  key, (saved, new) = next(iter(differences.items()))
+  seeds = (" (more seeds of a point: the same command with --seeds N --set seed_offset=K "
+           "and another --workdir)" if key in ("num_seeds", "seed_offset") else "")
+  raise ConfigError(f"point {workdir.name}: {workdir} holds a run with config key {key!r} = "
+                    f"{saved!r}, this sweep gives {new!r}; allowed: the same run (only its "
+                    f"iterations may grow), or another --workdir{seeds}")
 
 
 def _compiles_ahead(args: argparse.Namespace) -> bool:
@@ -188,6 +220,11 @@ def main(argv: Sequence[str] | None = None) -> int:
   todo = []
   for point, config, point_overrides in zip(points, configs, overrides):
     workdir = args.workdir / overrides_name(point)
+    if (workdir / train.CONFIG_FILE).exists():
+      try:
+        check_continues(workdir, config)
+      except ConfigError as e:
+        train.exit_with_usage_error(PROG, e)
     if (train.is_finished(workdir)
         and train.saved_config(workdir).num_iterations >= config.num_iterations):
       print(f"[sweep] {workdir.name}: finished, skipped")

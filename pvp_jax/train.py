@@ -315,7 +315,7 @@ def compile_run(config: ml_collections.ConfigDict) -> None:
   """Compiles the programs a fresh run of `config` (already resolved) starts with, its
   init and a `log.every` block, into JAX's persistent compilation cache, training
   nothing: a later run of the same config loads them instead of compiling. The sweep
-  launcher compiles its next point so while a point trains."""
+  launcher uses it to compile its next point while a point trains."""
   from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
 
   trainer = make_trainer(config)

@@ -340,6 +340,14 @@ def test_sweep_points_seeds_resume_and_plot(tmp_path, capsys):
   assert json.loads((tmp_path / "srl.coef=0.5" / "config.json").read_text())["srl"]["coef"] == 0.5
   assert sweep.main(args) == 0
   assert capsys.readouterr().out.count("finished, skipped") == 2
+  # A point folder continues only its own run: other settings or other seeds in the same
+  # --workdir fail before anything runs, naming the key, rather than being skipped.
+  for more, message in [(["--set", "ppo.learning_rate=0.01"], "'ppo.learning_rate' = 0.001, this sweep gives 0.01"),
+                        (["--set", "seed_offset=2"], "--set seed_offset=K and another")]:
+    with pytest.raises(SystemExit):
+      sweep.main(args + more)
+    err = capsys.readouterr().err
+    assert "point srl.coef=0.1: " in err and message in err, err
   assert plot.main([str(tmp_path), "--terms"]) == 0
   assert "note:" not in capsys.readouterr().out  # the points differ in srl.coef alone
   assert (tmp_path / "plots" / "episode_return.png").stat().st_size > 1000

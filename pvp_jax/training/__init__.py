@@ -3,6 +3,7 @@
   trainer = make_trainer(config, env=None)       # env built from config.env when None
   state = trainer.init(rng=None)                  # rng None: PRNGKey(config.seed)
   state, metrics = trainer.run(state, n)          # n iterations in one jitted lax.scan
+  trainer.compile(n)                              # init and run(n) compiled, nothing run
   act = trainer.policy_fn(trainer.deploy_params(state, seed=0))
   action = act(proprio_obs)                       # deterministic, raw proprio in
 
