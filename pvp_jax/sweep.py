@@ -36,6 +36,8 @@ from pvp_jax import logger, train
 from pvp_jax.config import ConfigError, overrides_name
 
 PROG = "python -m pvp_jax.sweep"
+# A compile ahead still running after this long is stuck: the point compiles itself.
+COMPILE_AHEAD_TIMEOUT_S = 1800
 
 
 def parse_value(text: str) -> Any:
@@ -166,8 +168,14 @@ def _start_compile(args: argparse.Namespace, point_overrides: dict[str, Any],
 
 
 def _wait_for_compile(proc: subprocess.Popen, name: str, output) -> None:
-  """Waits for a point's compile; a failed one only costs the point its own compile."""
-  if proc.wait() != 0:
+  """Waits for a point's compile (COMPILE_AHEAD_TIMEOUT_S at most); a failed one only
+  costs the point its own compile."""
+  try:
+    proc.wait(timeout=COMPILE_AHEAD_TIMEOUT_S)
+  except subprocess.TimeoutExpired:
+    proc.kill()
+    proc.wait()
+  if proc.returncode != 0:
     output.seek(0)
     tail = output.read()[-2000:]
     print(f"[sweep] {name}: compiling ahead failed (exit {proc.returncode}); the point "
