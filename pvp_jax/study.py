@@ -90,7 +90,7 @@ def sweep_args(question: str, args: argparse.Namespace) -> list[str]:
   out = ["--config", str(EXPERIMENTS / TASKS[args.task]),
          "--workdir", str(question_folder(question, args)),
          "--seeds", str(args.seeds), "--env-steps", str(args.env_steps),
-         "--jobs", str(args.jobs)]
+         "--jobs", str(args.jobs), "--compile-ahead", args.compile_ahead]
   for entry in question_grid(question, args.only):
     out += ["--grid", entry]
   for entry in (*q.sets, *args.set):
@@ -150,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every point")
   parser.add_argument("--compilation_cache", default=None, metavar="DIR")
+  parser.add_argument("--compile-ahead", choices=("auto", "on", "off"), default="auto",
+                      help="the sweep's: compile the next point while one trains (auto: "
+                      "with --jobs 1 on a GPU)")
   parser.add_argument("--dry-run", action="store_true",
                       help="print the points and their iteration counts on a GPU, train "
                       "nothing")

@@ -10,10 +10,11 @@ def test_a_question_trains_every_point_to_the_same_budget_and_resumes(tmp_path, 
   args = ["lambda", "--task", "pointmass", "--workdir", str(tmp_path), "--seeds", "2",
           "--env-steps", "1500", "--compilation_cache", "",
           "--set", "log.every=1", "--set", "checkpoint.every=1", "--set", "cpu_fallback=False"]
-  assert study.main(args + ["--dry-run"]) == 0
+  assert study.main(args + ["--dry-run", "--compile-ahead", "off"]) == 0
   out = capsys.readouterr().out
   # PointMass runs 64 envs x 16 steps an iteration: 1500 env steps need 2 iterations.
   assert out.count("2 iterations, 0.0M env steps x 2 seeds") == 3
+  assert "--jobs 1 --compile-ahead off --grid" in out   # the sweep's flag, passed on
   assert not list(tmp_path.iterdir())           # a dry run trains nothing
   assert study.main(args) == 0
   points = sorted(p.name for p in (tmp_path / "lambda_pointmass").iterdir())
