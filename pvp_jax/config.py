@@ -412,6 +412,8 @@ def is_inert(config: ml_collections.ConfigDict, key: str) -> bool:
 
 # How a run is launched, logged and checkpointed: not what it trains.
 RUN_KEEPING_SECTIONS = ("checkpoint", "log", "distributed")
+# Keys in which runs of more seeds of one point differ from its first run.
+SEED_KEYS = ("num_seeds", "seed_offset")
 
 
 def flat_dict(tree: dict, prefix: str = "") -> dict[str, Any]:

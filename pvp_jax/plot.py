@@ -46,7 +46,7 @@ from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
-from pvp_jax.config import flat_dict, overridden_keys
+from pvp_jax.config import SEED_KEYS, flat_dict, overridden_keys
 from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
 
 X_KEY = "env_steps"
@@ -142,10 +142,6 @@ def _seeds(records: Sequence[dict]) -> set[int]:
   return {int(r.get("seed", 0)) for r in records}
 
 
-# Keys in which runs of more seeds of one point differ from its first run.
-SEED_KEYS = ("num_seeds", "seed_offset")
-
-
 def _check_same_point(name: str, first: pathlib.Path, other: pathlib.Path) -> None:
   """Runs merged as one (other seeds of a point) must train the same: their config.json
   may differ in the seed keys and bookkeeping only."""
@@ -184,8 +180,6 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
   return {k: {name: config.get(k, "(absent)") for name, config in flat.items()}
           for k in keys if not k.startswith(BOOKKEEPING_PREFIXES)
           and len({json.dumps(config.get(k, "(absent)")) for config in flat.values()}) > 1}
-
-
 
 
 def _env_steps(record: dict) -> float:

@@ -134,7 +134,7 @@ def check_continues(workdir: pathlib.Path, config: ml_collections.ConfigDict) ->
     return
   key, (saved, new) = next(iter(differences.items()))
   seeds = (" (more seeds of a point: the same command with --seeds N --set seed_offset=K "
-           "and another --workdir)" if key in ("num_seeds", "seed_offset") else "")
+           "and another --workdir)" if key in config_lib.SEED_KEYS else "")
   raise ConfigError(f"point {workdir.name}: {workdir} holds a run with config key {key!r} = "
                     f"{saved!r}, this sweep gives {new!r}; allowed: the same run (only its "
                     f"iterations may grow), or another --workdir{seeds}")
