@@ -417,6 +417,7 @@ def _compile_only(config: ml_collections.ConfigDict | None, flags_) -> None:
   if compilation_cache_folder(flags_.compilation_cache) is None:
     raise config_lib.ConfigError("--compile_only fills the compilation cache, which "
                                  "--compilation_cache='' turns off; allowed: a folder")
+  config_lib.validate_distributed(config)   # as _start_processes checks it for a run
   if distributed.wanted(config.distributed):
     raise config_lib.ConfigError("--compile_only compiles for one process; allowed: a "
                                  "config without 'distributed.*' settings or a scheduler's")
