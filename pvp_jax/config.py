@@ -427,18 +427,24 @@ def flat_dict(tree: dict, prefix: str = "") -> dict[str, Any]:
   return out
 
 
+def is_bookkeeping(key: str) -> bool:
+  """Whether a dotted config key says how long a run goes (nothing in training depends on
+  the iteration count) or how it is launched, logged and checkpointed: not what it
+  trains."""
+  return key == "num_iterations" or key.split(".")[0] in RUN_KEEPING_SECTIONS
+
+
 def run_differences(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict
                     ) -> dict[str, tuple[Any, Any]]:
   """{key: (saved's value, config's)} for each key in which a run of the config `saved`
-  trains otherwise than `config`: every key but num_iterations (nothing in training
-  depends on the iteration count), the RUN_KEEPING_SECTIONS, the keys `is_inert` for
-  `config`, and the keys `saved` lacks (added since that run, which then trained their
-  defaults). Both as resolved for the same machine (physics.impl 'auto' resolved)."""
+  trains otherwise than `config`: every key but the bookkeeping ones, the keys `is_inert`
+  for `config`, and the keys one of them lacks (added since the older run, which then
+  trained what their defaults train). Both as resolved for the same machine
+  (physics.impl 'auto' resolved)."""
   a = flat_dict(json.loads(saved.to_json_best_effort()))
   b = flat_dict(json.loads(config.to_json_best_effort()))
-  return {key: (a[key], b.get(key)) for key in sorted(a)
-          if key != "num_iterations" and key.split(".")[0] not in RUN_KEEPING_SECTIONS
-          and not is_inert(config, key) and a[key] != b.get(key)}
+  return {key: (a[key], b[key]) for key in sorted(a.keys() & b.keys())
+          if not is_bookkeeping(key) and not is_inert(config, key) and a[key] != b[key]}
 
 
 def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.ConfigDict

@@ -46,7 +46,9 @@ from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
-from pvp_jax.config import SEED_KEYS, flat_dict, overridden_keys
+import ml_collections
+
+from pvp_jax.config import SEED_KEYS, flat_dict, is_bookkeeping, overridden_keys, run_differences
 from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
 
 X_KEY = "env_steps"
@@ -57,8 +59,6 @@ REWARD_PREFIX = "env/reward/"
 PROG = "python -m pvp_jax.plot"
 USAGE_ERROR_EXIT_CODE = 2  # as pvp_jax.train's (not imported: it would load JAX)
 CONFIG_FILE = "config.json"  # the resolved config pvp_jax.train writes to a run folder
-# Settings that do not change what a run learns, left out of `config_differences`.
-BOOKKEEPING_PREFIXES = ("log.", "checkpoint.", "distributed.", "num_iterations")
 RUN_SELECTOR = "#"  # SOURCE#RUN,RUN: only those runs of SOURCE
 
 
@@ -144,18 +144,15 @@ def _seeds(records: Sequence[dict]) -> set[int]:
 
 def _check_same_point(name: str, first: pathlib.Path, other: pathlib.Path) -> None:
   """Runs merged as one (other seeds of a point) must train the same: their config.json
-  may differ in the seed keys and bookkeeping only."""
+  may differ in the seed keys only, and in what `run_differences` leaves out."""
   configs = []
   for folder in (first, other):
     path = folder / CONFIG_FILE
-    configs.append(flat_dict(json.loads(path.read_text())) if path.exists() else None)
-  if None in configs:
-    return
-  for key in sorted(configs[0].keys() | configs[1].keys()):
-    if key in SEED_KEYS or key.startswith(BOOKKEEPING_PREFIXES):
-      continue
-    a, b = (c.get(key, "(absent)") for c in configs)
-    if a != b:
+    if not path.exists():
+      return
+    configs.append(ml_collections.ConfigDict(json.loads(path.read_text())))
+  for key, (a, b) in run_differences(*configs).items():
+    if key not in SEED_KEYS:
       raise ValueError(f"run {name!r}: {first} and {other} hold other seeds of it but "
                        f"differ in config key {key!r} ({a!r} against {b!r}); allowed: "
                        f"runs of one point, which differ in {', '.join(SEED_KEYS)} only")
@@ -165,8 +162,9 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
   """Config keys whose values differ between the runs' config.json beyond what the run
   names say (a sweep names a point `key=value__key=value`), by key, with each run's value:
   e.g. one point that fell back to MJX-JAX among points on MuJoCo Warp. Runs without a
-  config.json (read from a CSV) and bookkeeping keys (logging, checkpoints, iteration
-  counts: the summary compares over shared env steps) are left out."""
+  config.json (read from a CSV), bookkeeping keys (logging, checkpoints, iteration
+  counts: the summary compares over shared env steps) and keys that a run's config lacks
+  (added since it ran, so it trained what their default trains) are left out."""
   flat: dict[str, dict[str, Any]] = {}
   for name, folder in folders.items():
     path = folder / CONFIG_FILE if folder is not None else None
@@ -176,10 +174,11 @@ def config_differences(folders: dict[str, pathlib.Path | None]) -> dict[str, dic
       except (json.JSONDecodeError, AttributeError) as e:
         raise ValueError(f"{path}: not a config written by pvp_jax.train ({e})") from None
   named = set().union(*(overridden_keys(name) for name in flat))
-  keys = sorted({k for config in flat.values() for k in config} - named)
-  return {k: {name: config.get(k, "(absent)") for name, config in flat.items()}
-          for k in keys if not k.startswith(BOOKKEEPING_PREFIXES)
-          and len({json.dumps(config.get(k, "(absent)")) for config in flat.values()}) > 1}
+  keys = sorted(set.intersection(*(set(config) for config in flat.values())) - named
+                if flat else ())
+  return {k: {name: config[k] for name, config in flat.items()}
+          for k in keys if not is_bookkeeping(k)
+          and len({json.dumps(config[k]) for config in flat.values()}) > 1}
 
 
 def _env_steps(record: dict) -> float:

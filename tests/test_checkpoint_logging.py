@@ -250,14 +250,17 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
     plot.main([str(tmp_path / "old"), str(committed)])
   assert "'a' is in both" in capsys.readouterr().err
   # Other seeds of a point, trained later (seed_offset) in another folder, are the same
-  # run: seeds 0, 1 of "a" and seed 2 make one run of 3 seeds; the CSV's seeds too.
+  # run: seeds 0, 1 of "a" and seed 2 make one run of 3 seeds; the CSV's seeds too. A key
+  # added to the config since the first seeds ran (so absent from their config) is no
+  # difference: the older run trained what its default trains.
   def config(**keys):
     return json.dumps({"srl": {"method": "pvp"}, "num_seeds": 2, "seed_offset": 0,
                        "checkpoint": {"keep": 3}, **keys})
   _write_run(tmp_path / "more" / "a", seeds=1, slope=1.0, first_seed=2)
   (tmp_path / "old" / "a" / "config.json").write_text(config())
   (tmp_path / "more" / "a" / "config.json").write_text(
-      config(num_seeds=1, seed_offset=2, checkpoint={"keep": 1}))
+      config(num_seeds=1, seed_offset=2, checkpoint={"keep": 1},
+             env={"random_episode_start": False}))
   for first in (str(tmp_path / "old"), str(committed)):
     assert plot.main([first, str(tmp_path / "more"), "--out", str(tmp_path / "merged")]) == 0
     with open(tmp_path / "merged" / "summary.csv") as f:
@@ -290,13 +293,17 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
 
 
 def test_plot_names_config_keys_that_differ_beyond_the_run_names(tmp_path, capsys):
-  # Two sweep points that differ in their named key, in bookkeeping, and (unnamed) in the
-  # physics backend: only the backend is reported.
+  # Two sweep points that differ in their named key, in bookkeeping, in a key one of them
+  # lacks (added since the other ran) and (unnamed) in the physics backend: only the
+  # backend is reported.
   for name, impl, every in (("srl.method=none", "warp", 10), ("srl.method=pvp", "jax", 20)):
     _write_run(tmp_path / name, seeds=2, slope=1.0)
     method = name.partition("=")[2]
+    env = {"overrides": {"physics": {"impl": impl}}}
+    if method == "pvp":
+      env["random_episode_start"] = False
     (tmp_path / name / "config.json").write_text(json.dumps(
-        {"srl": {"method": method, "coef": 0.1}, "env": {"overrides": {"physics": {"impl": impl}}},
+        {"srl": {"method": method, "coef": 0.1}, "env": env,
          "log": {"every": every}, "num_iterations": every}))
   assert plot.main([str(tmp_path)]) == 0
   notes = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
