@@ -455,6 +455,20 @@ def trains_the_same(saved: ml_collections.ConfigDict, config: ml_collections.Con
           and not run_differences(saved, config))
 
 
+def with_physics_impl(config: ml_collections.ConfigDict,
+                      impl: str | None) -> ml_collections.ConfigDict:
+  """`config` with env.overrides.physics.impl 'auto' replaced by `impl`, the backend it
+  resolves to (None: `config` as it is), so that config.json says what ran and --resume
+  continues on the same physics ('auto' depends on the machine and the device count)."""
+  physics = config.env.overrides.get("physics")
+  if impl is None or physics is None or physics.get("impl") != "auto":
+    return config
+  config = copy.deepcopy(config)
+  with config.unlocked():
+    config.env.overrides.physics.impl = impl
+  return config
+
+
 def overrides_name(overrides: dict[str, Any]) -> str:
   """A folder name for a set of config overrides, `key=value__key=value` (a sweep point's
   workdir); "base" for none."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import copy
 import itertools
 import math
 import os
@@ -116,12 +115,7 @@ def as_saved(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
   'auto' resolved."""
   from pvp_jax.training.factory import resolved_physics_impl  # noqa: PLC0415 (jax)
 
-  config = copy.deepcopy(config)
-  impl = resolved_physics_impl(config)
-  if impl is not None:
-    with config.unlocked():
-      config.env.overrides.physics.impl = impl
-  return config
+  return config_lib.with_physics_impl(config, resolved_physics_impl(config))
 
 
 def check_continues(workdir: pathlib.Path, config: ml_collections.ConfigDict) -> None:

@@ -194,23 +194,6 @@ def start_state(trainer, checkpointer: Checkpointer, seed: int, resume: bool):
   return state, int(meta["iteration"])
 
 
-def with_resolved_physics(config: ml_collections.ConfigDict,
-                          trainer) -> ml_collections.ConfigDict:
-  """`config` with env.overrides.physics.impl 'auto' replaced by the backend it resolved
-  to, so that config.json says what ran and --resume continues on the same physics
-  ('auto' depends on the machine and the device count)."""
-  from pvp_jax.training import physics_impl  # noqa: PLC0415
-
-  physics = config.env.overrides.get("physics")
-  impl = physics_impl(trainer.env)
-  if impl is None or physics is None or physics.get("impl") != "auto":
-    return config
-  config = copy.deepcopy(config)
-  with config.unlocked():
-    config.env.overrides.physics.impl = impl
-  return config
-
-
 def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
         resume: bool = False, progress: bool = True,
         after_first_block: Callable[[], None] | None = None) -> dict[str, Any]:
@@ -221,14 +204,14 @@ def run(config: ml_collections.ConfigDict, workdir: str | pathlib.Path, *,
   the first block has run, i.e. compiled (the sweep then compiles its next point). In a
   run of several processes every process calls it with the same config and workdir (a
   shared folder)."""
-  from pvp_jax.training import make_trainer  # noqa: PLC0415 (heavy import)
+  from pvp_jax.training import make_trainer, physics_impl  # noqa: PLC0415 (heavy import)
 
   primary = distributed.is_primary()
   started, clock = time.strftime("%Y-%m-%dT%H:%M:%S"), time.monotonic()
   workdir = pathlib.Path(workdir)
   workdir.mkdir(parents=True, exist_ok=True)
   trainer = make_trainer(config)
-  config = with_resolved_physics(config, trainer)
+  config = config_lib.with_physics_impl(config, physics_impl(trainer.env))
   checkpointer = Checkpointer(workdir, max_to_keep=int(config.checkpoint.keep))
   state, start = start_state(trainer, checkpointer, int(config.seed), resume)
   if primary:
