@@ -44,9 +44,8 @@ import pathlib
 import sys
 from typing import Any, Callable, NoReturn, Sequence
 
-import numpy as np
-
 import ml_collections
+import numpy as np
 
 from pvp_jax.config import SEED_KEYS, flat_dict, is_bookkeeping, overridden_keys, run_differences
 from pvp_jax.logger import METRICS_FILE, read_metrics, wall_clock_seconds
