@@ -437,6 +437,15 @@ def test_sweep_compiles_the_next_point_while_one_trains(tmp_path):
   for point in ("srl.coef=0.1", "srl.coef=0.5"):
     assert train.is_finished(tmp_path / "sweep" / point)
   assert len(list(cache.glob("jit__run-*"))) == 2, sorted(p.name for p in cache.iterdir())
+  # Grown to more iterations, both points resume from their checkpoints and are not
+  # compiled ahead: a restored state has the fresh state's types, so each loads the
+  # programs its first start cached (a miss would write a third training program).
+  grown = [a if a != "num_iterations=2" else "num_iterations=4" for a in cmd]
+  out = subprocess.run(grown, capture_output=True, text=True, timeout=900, env=env)
+  assert out.returncode == 0, out.stderr[-3000:]
+  assert "compiling ahead" not in out.stdout, out.stdout[-3000:]
+  assert len(read_metrics(tmp_path / "sweep" / "srl.coef=0.5")) == 4
+  assert len(list(cache.glob("jit__run-*"))) == 2, sorted(p.name for p in cache.iterdir())
 
 
 def test_sigterm_to_a_jobs_sweep_launcher_stops_its_points(tmp_path):
