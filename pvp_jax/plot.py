@@ -2,14 +2,16 @@
 
     python -m pvp_jax.plot SOURCE [SOURCE ...] [--metric episode/return] [--terms]
         [--threshold X] [--baseline srl.method=none] [--column env/reward/action_smoothness]
-        [--until N] [--budgets N,N] [--out DIR]
+        [--until N] [--budgets N,N] [--seeds K,K] [--out DIR]
 
 A SOURCE is a sweep folder holding one folder per grid point (or itself a run folder),
 each with the long-format `metrics.jsonl` of pvp_jax.logger, or a `curves.csv` that an
 earlier plot wrote: its runs are read back at the iterations it kept, so committed raw
 curves (docs/bench/) can be re-plotted and compared with new runs. `SOURCE#RUN,RUN` reads
 only the runs named. Runs of one name in two sources with other seeds are one run: more
-seeds of a point, trained later with `seed_offset`. The summary compares runs over the
+seeds of a point, trained later with `seed_offset`; `--seeds K,K` reads only those seeds
+of every run (what a point's first seeds said before more were trained, say). The summary
+compares runs over the
 env steps that all of them reached (a run stopped early would otherwise have its final
 value and AUC taken earlier in training than the others'); the plots show every run
 whole. Each run's `wall_clock_min` is the wall-clock of every train.run call on its
@@ -496,6 +498,9 @@ def main(argv: Sequence[str] | None = None) -> int:
   parser.add_argument("--budgets", type=_budgets, default=None, metavar="N,N",
                       help="also compare the runs at each of these env-step budgets (as "
                       "--until would, one at a time): budgets.md and budgets.csv")
+  parser.add_argument("--seeds", type=_seeds_flag, default=None, metavar="K,K",
+                      help="read only these seeds of every run (indices among a point's "
+                      "seeds, e.g. 0,1,2)")
   parser.add_argument("--out", type=pathlib.Path, default=None,
                       help="output folder (default: the first SOURCE's folder/plots)")
   args = parser.parse_args(argv)
@@ -507,6 +512,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       for name, folders in paths.items()})
   except (FileNotFoundError, ValueError) as e:
     _usage_error(str(e))
+  if args.seeds is not None:
+    held = {name: _seeds(records) for name, records in runs.items()}
+    lacking = {name: sorted(set(args.seeds) - seeds) for name, seeds in held.items()
+               if not set(args.seeds) <= seeds}
+    if lacking:
+      _usage_error(f"--seeds {','.join(map(str, args.seeds))}: some runs lack some of these "
+                   f"seeds ({lacking}); allowed: seeds that every run holds, "
+                   f"{sorted(set.intersection(*held.values()))}")
+    runs = {name: [r for r in records if int(r.get("seed", 0)) in args.seeds]
+            for name, records in runs.items()}
   # a budget before a run's first logged iteration would leave that run without records
   start = max(min((_env_steps(r) for r in records), default=0.0)
               for records in runs.values())
@@ -606,6 +621,18 @@ def _budgets(text: str) -> list[float]:
     raise argparse.ArgumentTypeError(f"{text!r}: allowed: env-step counts > 0, comma-separated "
                                      "(e.g. 2.5e7,5e7,1e8)")
   return budgets
+
+
+def _seeds_flag(text: str) -> list[int]:
+  """`--seeds 0,1,2`: seed indices >= 0, sorted."""
+  try:
+    seeds = sorted({int(part) for part in text.split(",")})
+  except ValueError:
+    seeds = []
+  if not seeds or min(seeds) < 0:
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed: seed indices >= 0, comma-separated "
+                                     "(e.g. 0,1,2)")
+  return seeds
 
 
 def _usage_error(message: str) -> NoReturn:

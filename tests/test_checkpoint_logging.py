@@ -266,6 +266,16 @@ def test_plot_reads_back_a_committed_curves_csv_beside_new_runs(tmp_path, capsys
     with open(tmp_path / "merged" / "summary.csv") as f:
       (row,) = csv.DictReader(f)
     assert row["num_seeds"] == "3" and float(row["final_mean"]) == pytest.approx(10.0)
+  # --seeds reads those seeds of every run only: seeds 0, 1 are what "old" held alone
+  assert plot.main([str(tmp_path / "old"), str(tmp_path / "more"), "--seeds", "1,0",
+                    "--out", str(tmp_path / "first")]) == 0
+  with open(tmp_path / "first" / "summary.csv") as f:
+    (row,) = csv.DictReader(f)
+  assert row["num_seeds"] == "2" and float(row["final_mean"]) == pytest.approx(9.5)
+  capsys.readouterr()
+  with pytest.raises(SystemExit):
+    plot.main([str(tmp_path / "old"), "--seeds", "0,2"])
+  assert "some runs lack some of these seeds ({'a': [2]})" in capsys.readouterr().err
   (tmp_path / "more" / "a" / "config.json").write_text(
       config(num_seeds=1, seed_offset=2, srl={"method": "vae"}))
   with pytest.raises(SystemExit):  # not other seeds of the same point
