@@ -11,10 +11,9 @@ curves (docs/bench/) can be re-plotted and compared with new runs. `SOURCE#RUN,R
 only the runs named. Runs of one name in two sources with other seeds are one run: more
 seeds of a point, trained later with `seed_offset`; `--seeds K,K` reads only those seeds
 of every run (what a point's first seeds said before more were trained, say). The summary
-compares runs over the
-env steps that all of them reached (a run stopped early would otherwise have its final
-value and AUC taken earlier in training than the others'); the plots show every run
-whole. Each run's `wall_clock_min` is the wall-clock of every train.run call on its
+compares runs over the env steps that all of them reached (a run stopped early would
+otherwise have its final value and AUC taken earlier in training than the others'); the
+plots show every run whole. Each run's `wall_clock_min` is the wall-clock of every train.run call on its
 folders (build, compile, training, checkpoints; every part of a stopped and resumed run).
 `curves.csv` keeps the curves themselves small enough to commit: every run's seeds as
 `--points` block means over even blocks of iterations (each at its block's last
