@@ -150,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every point")
   parser.add_argument("--compilation_cache", default=None, metavar="DIR")
-  parser.add_argument("--compile-ahead", choices=("auto", "on", "off"), default="auto",
+  parser.add_argument("--compile-ahead", choices=sweep.COMPILE_AHEAD_MODES, default="auto",
                       help="the sweep's: compile the next point while one trains (auto: "
                       "with --jobs 1 on a GPU)")
   parser.add_argument("--dry-run", action="store_true",

@@ -37,6 +37,7 @@ from pvp_jax.config import ConfigError, overrides_name
 PROG = "python -m pvp_jax.sweep"
 # A compile ahead still running after this long is stuck: the point compiles itself.
 COMPILE_AHEAD_TIMEOUT_S = 1800
+COMPILE_AHEAD_MODES = ("auto", "on", "off")  # --compile-ahead, the sweep's and the study's
 
 
 def parse_value(text: str) -> Any:
@@ -203,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="JAX's persistent compilation cache, shared by the points; empty "
                       "turns it off (default: $JAX_COMPILATION_CACHE_DIR, else "
                       f"{train.DEFAULT_COMPILATION_CACHE})")
-  parser.add_argument("--compile-ahead", choices=("auto", "on", "off"), default="auto",
+  parser.add_argument("--compile-ahead", choices=COMPILE_AHEAD_MODES, default="auto",
                       help="with --jobs 1, compile the next point into the compilation "
                       "cache in a subprocess while a point trains (auto: on a GPU)")
   return parser
